@@ -1,0 +1,134 @@
+"""The public functions: `train`, `load`, `sample`. The CLI calls only these."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pdt.checkpoint import load_checkpoint, load_weights, split_prefix
+from pdt.config import Config, load_config
+from pdt.diffusion.ddpm import Diffusion
+from pdt.diffusion.guidance import InwardGuidance, SurfaceGuidance
+from pdt.diffusion.samplers import respaced_steps, sample as run_sampler
+from pdt.errors import PdtError
+from pdt.geometry.clustering import cluster
+from pdt.geometry.io import Mesh, load_mesh
+from pdt.geometry.normalize import Normalization, fit_unit_box
+from pdt.geometry.normals import estimate_normals
+from pdt.geometry.proximity import SurfaceQuery
+from pdt.geometry.sampling import sample_surface
+from pdt.models.denoiser import Denoiser
+from pdt.training import Trainer, build_diffusion
+
+
+def train(config: Config | str, out_dir: str | Path, *, overrides: list[str] | None = None, resume: bool = False,
+          device: str = "cpu", progress: bool = True) -> Path:
+    """Train a model; returns the path of the final checkpoint (out_dir/checkpoint.safetensors)."""
+    cfg = load_config(config, overrides) if isinstance(config, (str, Path)) else config.override(overrides or [])
+    return Trainer(cfg, out_dir, device=device, resume=resume, progress=progress).fit()
+
+
+@dataclass
+class PDTModel:
+    """A trained denoiser (EMA weights), its config and its diffusion process."""
+
+    config: Config
+    denoiser: Denoiser
+    diffusion: Diffusion
+    step: int
+    device: torch.device
+
+
+def load(path: str | Path, device: str = "cpu", weights: str = "ema") -> PDTModel:
+    """Rebuild the model from a checkpoint alone. weights: 'ema' (default) or 'model' (raw)."""
+    if weights not in ("ema", "model"):
+        raise ValueError("weights must be 'ema' or 'model'")
+    cfg, tensors, state = load_checkpoint(path)
+    net = Denoiser(cfg.model)
+    load_weights(net, split_prefix(tensors, f"{weights}."), path, cfg.preset)
+    dev = torch.device(device)
+    return PDTModel(cfg, net.to(dev).eval(), build_diffusion(cfg), int(state.get("step", 0)), dev)
+
+
+@dataclass
+class Transform:
+    """The result of transforming one shape, in the input's own coordinates."""
+
+    reference: np.ndarray  # (N, 3) reference points sampled on the input
+    points: np.ndarray  # (N, 3) transformed points; points[i] is paired with reference[i]
+    structure: np.ndarray  # (K, 3) clustered structure points (cluster centroids)
+    cluster_sizes: np.ndarray  # (K,) number of points in each cluster
+    labels: np.ndarray  # (N,) cluster of each point (-1: dropped by min_cluster)
+    normalization: Normalization  # input frame -> unit box
+    trajectory_t: list[int] = field(default_factory=list)  # paper's t of each record (0 = final)
+    trajectory_x: list[np.ndarray] = field(default_factory=list)  # (N, 3) x_t, input coordinates
+    trajectory_x0: list[np.ndarray] = field(default_factory=list)  # (N, 3) x0 estimates
+    notes: list[str] = field(default_factory=list)  # e.g. "SGA off: input is a point cloud"
+
+
+def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points: int | None = None,
+           steps: int | None = None, sampler: str | None = None, sga: str | None = None, rho: float | None = None,
+           exact_sga: bool | None = None, threshold: float | None = None, min_cluster: int | None = None,
+           seed: int = 0, trajectory_every: int = 0, progress: bool = False) -> Transform:
+    """Transform one shape (a Mesh, a mesh file, or an (M, 3) point array) with a trained model.
+
+    Unset options take the checkpoint's `sample` config. sga: 'surface', 'inward' or 'none'.
+    """
+    sc = model.config.sample
+    mesh = shape if isinstance(shape, Mesh) else (
+        Mesh(np.asarray(shape, dtype=np.float64), None) if isinstance(shape, np.ndarray) else load_mesh(shape))
+    n = num_points or model.config.data.num_points
+    sga = sc.sga if sga is None else sga
+    rng = np.random.default_rng(seed)
+    norm = fit_unit_box(mesh.vertices)
+    verts = norm.apply(mesh.vertices)
+    notes: list[str] = []
+    if mesh.faces is None or len(mesh.faces) == 0:
+        pick = rng.choice(len(verts), size=n, replace=len(verts) < n)
+        ref, normals = verts[pick], estimate_normals(verts)[pick]
+        if sga != "none":
+            notes.append(f"SGA ({sga}) off: the input is a point cloud and SGA needs faces")
+            sga = "none"
+        surface = None
+    else:
+        ref, normals, _ = sample_surface(verts, mesh.faces, n, rng)
+        surface = SurfaceQuery(verts, mesh.faces) if sga != "none" else None
+    s = model.config.diffusion.scale
+    guidance = None
+    if sga != "none":
+        kind = {"surface": SurfaceGuidance, "inward": InwardGuidance}.get(sga)
+        if kind is None:
+            raise PdtError(f"unknown SGA mode {sga!r}; use surface, inward or none")
+        guidance = kind(surface, s, rho=sc.sga_rho if rho is None else rho,
+                        t_max=int(round(sc.sga_start * model.diffusion.T)),
+                        exact=sc.sga_exact if exact_sga is None else exact_sga)
+    dev, net = model.device, model.denoiser
+    ref_t = torch.as_tensor(ref, dtype=torch.float32, device=dev)[None]
+    nrm_t = torch.as_tensor(normals, dtype=torch.float32, device=dev)[None]
+    with torch.no_grad():
+        f_ref = net.encode(ref_t, nrm_t)  # once per shape, not once per step
+    gen = torch.Generator(device=dev).manual_seed(seed)
+    x_T = torch.randn((1, n, 3), generator=gen, device=dev)
+    n_steps = steps if steps else (sc.steps or None)
+    total = len(respaced_steps(model.diffusion.T, n_steps))
+    bar = tqdm(total=total, desc="sample", disable=not progress, dynamic_ncols=True)
+    result = run_sampler(lambda x, t: net(x, t, f_ref=f_ref), x_T, model.diffusion, steps=n_steps,
+                         method=sampler or sc.sampler, guidance=guidance, generator=gen,
+                         callback=lambda *a: bar.update(1), record_every=trajectory_every)
+    bar.close()
+
+    def to_input(x: torch.Tensor) -> np.ndarray:
+        return norm.undo(x[0].double().cpu().numpy() / s)
+
+    pts_unit = result.x0[0].double().cpu().numpy() / s
+    if not np.all(np.isfinite(pts_unit)):
+        raise PdtError("sampling diverged (non-finite points); is the checkpoint trained?")
+    clusters = cluster(pts_unit, threshold or sc.threshold, min_cluster or sc.min_cluster)
+    return Transform(reference=norm.undo(ref),
+                     points=norm.undo(pts_unit), structure=norm.undo(clusters.centroids),
+                     cluster_sizes=clusters.sizes, labels=clusters.labels, normalization=norm,
+                     trajectory_t=result.trajectory_t, trajectory_x=[to_input(x) for x in result.trajectory_x],
+                     trajectory_x0=[to_input(x) for x in result.trajectory_x0], notes=notes)

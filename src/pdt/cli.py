@@ -1,0 +1,159 @@
+"""The `pdt` command. Each verb is a thin main over a function of `pdt.api`.
+
+Bad input raises PdtError deep down; here it becomes one line on stderr and exit status 1.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _train(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.config import load_config
+
+    cfg = load_config(a.config, a.set)
+    path = api.train(cfg, a.out, resume=a.resume, device=a.device, progress=not a.quiet)
+    print(f"checkpoint: {path}")
+    return 0
+
+
+def _sample(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.geometry.io import load_mesh
+
+    mesh = load_mesh(a.input)  # fail on bad input before loading the model
+    model = api.load(a.checkpoint, device=a.device)
+    res = api.sample(model, mesh, num_points=a.points, steps=a.steps, sampler=a.sampler,
+                     sga="none" if a.no_sga else None, seed=a.seed, threshold=a.threshold,
+                     trajectory_every=a.trajectory_every if a.trajectory else 0, progress=not a.quiet)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    written = write_transform(res, Path(a.out), extra={"input": str(a.input), "checkpoint": str(a.checkpoint)})
+    print(f"{len(res.points)} points -> {len(res.structure)} structure points; wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def write_transform(res, out: Path, extra: dict | None = None) -> list[Path]:
+    """Write a Transform into directory `out`: points.ply, structure.ply, structure.json [, trajectory.npz]."""
+    from pdt.geometry.io import atomic_write, save_points_ply
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    p = out / "points.ply"
+    save_points_ply(p, res.points, {"ref_x": res.reference[:, 0], "ref_y": res.reference[:, 1],
+                                    "ref_z": res.reference[:, 2], "cluster": res.labels})
+    paths.append(p)
+    p = out / "structure.ply"
+    save_points_ply(p, res.structure, {"size": res.cluster_sizes})
+    paths.append(p)
+    doc = dict(extra or {}, structure=res.structure.tolist(), cluster_sizes=res.cluster_sizes.tolist(),
+               num_points=len(res.points), notes=res.notes, normalization=res.normalization.to_dict())
+    p = out / "structure.json"
+    atomic_write(p, lambda tmp: tmp.write_text(json.dumps(doc, indent=1)))
+    paths.append(p)
+    if res.trajectory_x:
+        p = out / "trajectory.npz"
+        arrays = dict(t=np.asarray(res.trajectory_t), x=np.stack(res.trajectory_x).astype(np.float32),
+                      x0=np.stack(res.trajectory_x0).astype(np.float32), reference=res.reference.astype(np.float32))
+
+        def write_npz(tmp: Path) -> None:
+            with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name
+                np.savez_compressed(f, **arrays)
+
+        atomic_write(p, write_npz)
+        paths.append(p)
+    return paths
+
+
+def _demo(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.config import load_config
+    from pdt.data.procedural import procedural_shapes
+    from pdt.evaluation import keypoint_recovery
+    from pdt.geometry.io import Mesh, save_mesh
+
+    out = Path(a.out)
+    cfg = load_config("tiny", [f"train.max_minutes={a.minutes}", "train.steps=100000", "data.num_shapes=4"])
+    print(f"[1/3] training the 'tiny' preset for {a.minutes} min on {cfg.data.num_shapes} procedural polyhedra -> {out}")
+    ckpt = api.train(cfg, out / "run", progress=not a.quiet)
+    model = api.load(ckpt)
+    shape = procedural_shapes(cfg.data.num_shapes, cfg.data.seed)[0]
+    mesh_path = out / "input.obj"
+    save_mesh(mesh_path, Mesh(shape.vertices, shape.faces))
+    print(f"[2/3] transforming training shape 0 ({len(shape.targets)} vertices) with {model.diffusion.T} DDPM steps")
+    res = api.sample(model, Mesh(shape.vertices, shape.faces), seed=a.seed, trajectory_every=50, progress=not a.quiet)
+    written = write_transform(res, out / "sample", extra={"input": str(mesh_path), "checkpoint": str(ckpt)})
+    rec = keypoint_recovery(res.structure, shape.targets, 0.05)
+    print(f"[3/3] {len(res.points)} points -> {len(res.structure)} clusters after {model.step} training steps; "
+          f"vertices recovered within 0.05: {rec['recall']:.0%}, keypoints near a vertex: {rec['precision']:.0%}")
+    print("outputs:\n  " + "\n  ".join(str(p) for p in [mesh_path, ckpt, *written]))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from pdt.config import preset_names
+
+    p = argparse.ArgumentParser(prog="pdt", description="Point distribution transformation with diffusion models.")
+    sub = p.add_subparsers(dest="verb", required=True)
+
+    t = sub.add_parser("train", help="train a model", description="Train a model from a preset or a JSON config.")
+    t.add_argument("config", help=f"preset ({', '.join(preset_names())}) or a JSON config file")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. train.steps=500")
+    t.add_argument("--out", default="runs/pdt", help="output directory (checkpoint, log.jsonl)")
+    t.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.safetensors")
+    t.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(fn=_train)
+
+    s = sub.add_parser("sample", help="transform one shape", description=(
+        "Transform the surface samples of INPUT (a mesh, or a point cloud where no SGA needs faces) and "
+        "cluster them into structure points. Writes OUT/points.ply, OUT/structure.ply, OUT/structure.json "
+        "and, with --trajectory, OUT/trajectory.npz, all in the input's coordinates."))
+    s.add_argument("input")
+    s.add_argument("--checkpoint", required=True)
+    s.add_argument("-o", "--out", required=True, help="output directory")
+    s.add_argument("--steps", type=int, default=None, help="number of sampling steps (default: the checkpoint's, all T)")
+    s.add_argument("--sampler", choices=["ddpm", "ddim"], default=None)
+    s.add_argument("--no-sga", action="store_true", help="disable sampling gradient adjustment")
+    s.add_argument("--points", type=int, default=None, help="number of reference points N")
+    s.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--trajectory", action="store_true", help="record x_t and the x0 estimate")
+    s.add_argument("--trajectory-every", type=int, default=20, help="record every K steps")
+    s.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(fn=_sample)
+
+    d = sub.add_parser("demo", help="train a tiny model briefly and transform a shape", description=(
+        "The built-in default job: train the tiny preset on procedural polyhedra for MINUTES, then transform "
+        "one of them into its keypoints."))
+    d.add_argument("-o", "--out", default="pdt-out/demo")
+    d.add_argument("--minutes", type=float, default=1.0)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--quiet", action="store_true")
+    d.set_defaults(fn=_demo)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from pdt.errors import PdtError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except PdtError as e:
+        print(f"pdt: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("pdt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,243 @@
+"""Typed configuration: one dataclass per concern, presets shipped as JSON, dotted overrides.
+
+A `Config` is stored in every checkpoint (as JSON) and is all that is needed to rebuild the model.
+Validation happens at construction, so a bad value fails with a message naming the key.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pdt.errors import PdtError
+
+
+@dataclass
+class ModelConfig:
+    width: int = 128  # token width C of the DiT (and of F_ref, F_pos)
+    depth: int = 4  # number of DiT blocks
+    heads: int = 4  # attention heads; width must be divisible by heads
+    mlp_ratio: float = 4.0  # hidden width of the DiT feed-forward branch, as a multiple of width
+    pvcnn_channels: tuple[int, ...] = (32, 64)  # channels of the successive PVConv blocks
+    pvcnn_resolutions: tuple[int, ...] = (16, 8)  # voxel grid side r of each PVConv block
+    pos_frequencies: int = 8  # Fourier octaves of the positional embedding of x_t
+    use_normals: bool = True  # feed reference normals to PVCNN besides coordinates
+
+    def validate(self) -> None:
+        _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")
+        _check(self.width % self.heads == 0, f"model.width ({self.width}) must be divisible by model.heads ({self.heads})")
+        _check(self.mlp_ratio > 0, "model.mlp_ratio must be > 0")
+        _check(len(self.pvcnn_channels) == len(self.pvcnn_resolutions) and len(self.pvcnn_channels) > 0,
+               "model.pvcnn_channels and model.pvcnn_resolutions must be non-empty and of equal length")
+        _check(all(r >= 2 for r in self.pvcnn_resolutions), "model.pvcnn_resolutions must all be >= 2")
+        _check(all(c > 0 for c in self.pvcnn_channels), "model.pvcnn_channels must all be > 0")
+        _check(self.pos_frequencies >= 1, "model.pos_frequencies must be >= 1")
+
+
+@dataclass
+class DiffusionConfig:
+    schedule: str = "exponential"  # linear | warmup | exponential (the paper's)
+    timesteps: int = 1000  # T
+    scale: float = 2.0  # unit-box coordinates are multiplied by this before diffusion ([-1, 1])
+
+    def validate(self) -> None:
+        from pdt.diffusion.schedules import SCHEDULES
+
+        _check(self.schedule in SCHEDULES, f"diffusion.schedule must be one of {sorted(SCHEDULES)}, got {self.schedule!r}")
+        _check(self.timesteps >= 2, "diffusion.timesteps must be >= 2")
+        _check(self.scale > 0, "diffusion.scale must be > 0")
+        try:
+            SCHEDULES[self.schedule](self.timesteps)
+        except ValueError as e:
+            raise PdtError(f"invalid config: diffusion: {e}") from None
+
+
+@dataclass
+class DataConfig:
+    source: str = "procedural"  # procedural: random low-poly polyhedra (the built-in task)
+    num_shapes: int = 64  # procedural: how many fixed shapes to generate
+    num_points: int = 512  # N reference points per shape
+    seed: int = 0
+    rotate_up: bool = False  # augment: random rotation about the up (y) axis
+    scale_min: float = 1.0  # augment: random uniform scale in [scale_min, scale_max]
+    scale_max: float = 1.0
+    workers: int = 0  # DataLoader worker processes
+    cache: str = ""  # path of a processed-shape cache (.npz); empty: no cache
+
+    def validate(self) -> None:
+        _check(self.source == "procedural", f"data.source must be 'procedural', got {self.source!r}")
+        _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")
+        _check(self.num_points >= 1, "data.num_points must be >= 1")
+        _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")
+        _check(self.workers >= 0, "data.workers must be >= 0")
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 1000
+    batch_size: int = 8  # per process
+    lr: float = 3e-4
+    weight_decay: float = 0.0
+    warmup_steps: int = 0  # linear LR warm-up
+    grad_clip: float = 1.0  # max global grad norm; 0 disables
+    ema_decay: float = 0.999
+    precision: str = "float32"  # float32 | bfloat16 (autocast)
+    seed: int = 0
+    log_every: int = 10
+    save_every: int = 0  # 0: only at the end
+    max_minutes: float = 0.0  # stop early after this wall time (0: no limit); the step is recorded
+    tensorboard: bool = False
+
+    def validate(self) -> None:
+        _check(self.steps >= 1, "train.steps must be >= 1")
+        _check(self.batch_size >= 1, "train.batch_size must be >= 1")
+        _check(self.lr > 0, "train.lr must be > 0")
+        _check(0 <= self.ema_decay < 1, "train.ema_decay must be in [0, 1)")
+        _check(self.precision in ("float32", "bfloat16"), "train.precision must be float32 or bfloat16")
+        _check(self.grad_clip >= 0 and self.warmup_steps >= 0, "train.grad_clip and train.warmup_steps must be >= 0")
+        _check(self.log_every >= 1 and self.save_every >= 0, "train.log_every must be >= 1, train.save_every >= 0")
+
+
+@dataclass
+class SampleConfig:
+    """Defaults used at sampling time; stored so that a checkpoint knows its task's settings."""
+
+    sampler: str = "ddpm"  # ddpm | ddim
+    steps: int = 0  # 0: all T steps (the paper)
+    sga: str = "surface"  # surface | inward | none
+    sga_rho: float = 0.05
+    sga_start: float = 0.3  # SGA active for t <= sga_start * T
+    sga_exact: bool = False  # gradient through the network (True) or Jacobian-free (False)
+    threshold: float = 0.02  # clustering radius tau (unit-box frame)
+    min_cluster: int = 1
+
+    def validate(self) -> None:
+        _check(self.sampler in ("ddpm", "ddim"), "sample.sampler must be ddpm or ddim")
+        _check(self.steps >= 0, "sample.steps must be >= 0")
+        _check(self.sga in ("surface", "inward", "none"), "sample.sga must be surface, inward or none")
+        _check(self.sga_rho >= 0 and 0 <= self.sga_start <= 1, "sample.sga_rho >= 0, sample.sga_start in [0, 1]")
+        _check(self.threshold > 0 and self.min_cluster >= 1, "sample.threshold > 0, sample.min_cluster >= 1")
+
+
+@dataclass
+class Config:
+    preset: str = "tiny"
+    model: ModelConfig = field(default_factory=ModelConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    sample: SampleConfig = field(default_factory=SampleConfig)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        for part in (self.model, self.diffusion, self.data, self.train, self.sample):
+            part.validate()
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Config":
+        if not isinstance(d, dict):
+            raise PdtError("config must be a JSON object")
+        unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+        _check(not unknown, f"unknown config section(s): {sorted(unknown)}")
+        kwargs: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            if f.name not in d:
+                continue
+            if f.name == "preset":
+                kwargs["preset"] = str(d["preset"])
+            else:
+                kwargs[f.name] = _build_section(_SECTIONS[f.name], d[f.name], f.name)
+        return cls(**kwargs)
+
+    def override(self, assignments: list[str]) -> "Config":
+        """Return a copy with dotted `section.key=value` assignments applied (values parsed as JSON)."""
+        d = self.to_dict()
+        for a in assignments:
+            if "=" not in a:
+                raise PdtError(f"override {a!r} must look like section.key=value")
+            key, raw = a.split("=", 1)
+            parts = key.strip().split(".")
+            if len(parts) != 2 or parts[0] not in _SECTIONS:
+                raise PdtError(f"override key {key!r} must be one of {sorted(_SECTIONS)} followed by .key")
+            section, name = parts
+            if name not in d[section]:
+                raise PdtError(f"unknown config key {key!r}; known: {sorted(d[section])}")
+            try:
+                value = json.loads(raw)
+            except json.JSONDecodeError:
+                value = raw  # a bare string such as schedule=linear
+            d[section][name] = value
+        return Config.from_dict(d)
+
+
+_SECTIONS = {"model": ModelConfig, "diffusion": DiffusionConfig, "data": DataConfig,
+             "train": TrainConfig, "sample": SampleConfig}
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise PdtError(f"invalid config: {message}")
+
+
+def _build_section(cls: type, values: Any, name: str) -> Any:
+    if not isinstance(values, dict):
+        raise PdtError(f"invalid config: section {name!r} must be an object")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(values) - set(fields)
+    _check(not unknown, f"unknown key(s) in {name}: {sorted(unknown)}")
+    out = {}
+    for key, value in values.items():
+        default = getattr(cls(), key)
+        out[key] = _coerce(value, default, f"{name}.{key}")
+    return cls(**out)
+
+
+def _coerce(value: Any, default: Any, key: str) -> Any:
+    if isinstance(default, bool):
+        _check(isinstance(value, bool), f"{key} must be true or false, got {value!r}")
+        return value
+    if isinstance(default, int):
+        _check(isinstance(value, int) and not isinstance(value, bool), f"{key} must be an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        _check(isinstance(value, (int, float)) and not isinstance(value, bool), f"{key} must be a number, got {value!r}")
+        return float(value)
+    if isinstance(default, tuple):
+        _check(isinstance(value, (list, tuple)) and all(isinstance(v, int) for v in value),
+               f"{key} must be a list of integers, got {value!r}")
+        return tuple(value)
+    _check(isinstance(value, str), f"{key} must be a string, got {value!r}")
+    return value
+
+
+def preset_names() -> list[str]:
+    return sorted(p.name[:-5] for p in resources.files("pdt.presets").iterdir() if p.name.endswith(".json"))
+
+
+def load_config(name_or_path: str | Path, overrides: list[str] | None = None) -> Config:
+    """A shipped preset by name (see `preset_names()`) or a JSON file, then dotted overrides."""
+    path = Path(name_or_path)
+    if path.suffix == ".json" and path.exists():
+        text, preset = path.read_text(), path.stem
+    elif str(name_or_path) in preset_names():
+        text = resources.files("pdt.presets").joinpath(f"{name_or_path}.json").read_text()
+        preset = str(name_or_path)
+    else:
+        raise PdtError(f"no preset or config file {str(name_or_path)!r}; presets: {', '.join(preset_names())}")
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise PdtError(f"config {path}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    d.setdefault("preset", preset)
+    return Config.from_dict(d).override(overrides or [])

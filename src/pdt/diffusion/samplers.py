@@ -1,0 +1,111 @@
+"""Samplers with one signature: `sample(eps_fn, x_T, diffusion, ...)`.
+
+- `ddpm`: ancestral sampling (the paper's; all T steps, or a respaced subset of them);
+- `ddim`: deterministic DDIM (eta = 0) on the same respaced subset.
+A respaced run keeps the original alpha_bar curve at the chosen steps, which matters under the
+exponential schedule, where almost all the noise is added near t = T.
+
+Guidance (SGA) is a hook, not a fork: after each ordinary step x_{t-1} = x'_{t-1} - rho * grad, where
+grad is the gradient of the guidance energy at x0_hat with respect to x_t (exactly, through the
+network, or Jacobian-free: d x0_hat / d x_t ~ 1 / sqrt(alpha_bar_t)).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+import torch
+
+from pdt.diffusion.ddpm import Diffusion
+
+EpsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+class Guidance(Protocol):
+    rho: float
+    exact: bool
+
+    def active(self, t: int) -> bool: ...
+    def grad_x0(self, x0_hat: torch.Tensor) -> torch.Tensor: ...  # dE/dx0_hat, no autograd
+    def finalize(self, x0: torch.Tensor) -> torch.Tensor: ...
+
+
+@dataclass
+class SampleResult:
+    x0: torch.Tensor  # (B, N, 3) final points, diffusion frame
+    trajectory_t: list[int] = field(default_factory=list)  # paper's t (index + 1) of each record
+    trajectory_x: list[torch.Tensor] = field(default_factory=list)  # x_t at each record
+    trajectory_x0: list[torch.Tensor] = field(default_factory=list)  # x0 estimate at each record
+
+
+def respaced_steps(T: int, steps: int | None) -> np.ndarray:
+    """Ascending step indices used by a run with `steps` steps (None or >= T: all of them)."""
+    if steps is None or steps <= 0 or steps >= T:
+        return np.arange(T)
+    return np.unique(np.linspace(0, T - 1, steps).round().astype(np.int64))
+
+
+def sample(eps_fn: EpsFn, x_T: torch.Tensor, diffusion: Diffusion, *, steps: int | None = None,
+           method: str = "ddpm", guidance: Guidance | None = None, generator: torch.Generator | None = None,
+           callback: Callable[[int, int, torch.Tensor, torch.Tensor], None] | None = None,
+           record_every: int = 0) -> SampleResult:
+    """Run the reverse process from x_T (B, N, 3).
+
+    eps_fn(x_t, t) -> eps with t a (B,) long tensor of step indices. callback(k, t, x_t, x0_hat) is
+    called once per step (k counts steps done). record_every > 0 stores x_t and x0_hat every that
+    many steps and at the end.
+    """
+    if method not in ("ddpm", "ddim"):
+        raise ValueError(f"unknown sampler {method!r}; use ddpm or ddim")
+    ts = respaced_steps(diffusion.T, steps)
+    ab = diffusion.alpha_bar[ts]
+    ab_prev = np.concatenate([[1.0], ab[:-1]])
+    x = x_T
+    result = SampleResult(x0=x_T)
+    b = x.shape[0]
+    for k, i in enumerate(range(len(ts) - 1, -1, -1)):
+        t = int(ts[i])
+        tt = torch.full((b,), t, dtype=torch.long, device=x.device)
+        a_t, a_prev = float(ab[i]), float(ab_prev[i])
+        guided = guidance is not None and guidance.rho > 0 and guidance.active(t)
+        if guided and guidance.exact:
+            x_in = x.detach().requires_grad_(True)
+            with torch.enable_grad():
+                eps = eps_fn(x_in, tt).to(x.dtype)
+                x0_hat = (x_in - (1 - a_t) ** 0.5 * eps) / a_t**0.5
+                grad = torch.autograd.grad(x0_hat, x_in, grad_outputs=guidance.grad_x0(x0_hat.detach()))[0]
+            eps, x0_hat = eps.detach(), x0_hat.detach()
+        else:
+            with torch.no_grad():
+                eps = eps_fn(x, tt).to(x.dtype)
+            x0_hat = (x - (1 - a_t) ** 0.5 * eps) / a_t**0.5
+            grad = guidance.grad_x0(x0_hat) / a_t**0.5 if guided else None
+        if method == "ddpm":
+            alpha = a_t / a_prev  # respaced alpha; beta = 1 - alpha
+            mean = (x - (1 - alpha) / (1 - a_t) ** 0.5 * eps) / alpha**0.5
+            if i > 0:
+                var = (1 - alpha) * (1 - a_prev) / (1 - a_t)  # posterior variance (fixed, "small")
+                noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+                x_next = mean + var**0.5 * noise
+            else:
+                x_next = mean
+        else:
+            x_next = a_prev**0.5 * x0_hat + (1 - a_prev) ** 0.5 * eps
+        if grad is not None:
+            x_next = x_next - guidance.rho * grad
+        if record_every > 0 and (k % record_every == 0):
+            result.trajectory_t.append(t + 1)
+            result.trajectory_x.append(x.detach().clone())
+            result.trajectory_x0.append(x0_hat.detach().clone())
+        if callback is not None:
+            callback(k, t, x, x0_hat)
+        x = x_next.detach()
+    if guidance is not None and guidance.rho > 0:
+        x = guidance.finalize(x)
+    if record_every > 0:
+        result.trajectory_t.append(0)
+        result.trajectory_x.append(x.clone())
+        result.trajectory_x0.append(x.clone())
+    result.x0 = x
+    return result

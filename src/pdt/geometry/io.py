@@ -1,0 +1,330 @@
+"""Reading and writing meshes and point clouds.
+
+Everything read is checked here, once, so the rest of pdt can trust its arrays: a `Mesh` has
+finite float64 vertices (V, 3) and, unless it is a point cloud, int64 triangles (F, 3) indexing
+them. Every bad file raises `PdtError` with the path and the problem in the message.
+
+Every file pdt writes goes through `atomic_write`: a temporary file in the same directory,
+renamed over the destination only once complete, so an interrupted run never leaves a
+half-written output behind.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from pdt.errors import PdtError
+
+MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
+POINT_SUFFIXES = (".npy", ".xyz")
+SAVE_MESH_SUFFIXES = (".obj", ".ply", ".glb", ".off", ".stl")
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh or, when `faces` is None, a point cloud.
+
+    vertices: (V, 3) float64, finite.
+    faces: (F, 3) int64 indices into `vertices`, or None for a point cloud.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray | None = None
+
+    @property
+    def is_point_cloud(self) -> bool:
+        return self.faces is None
+
+
+# ---------------------------------------------------------------------------------------------
+# loading
+
+
+def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
+    """Read a mesh (OBJ, PLY, OFF, STL, GLB, GLTF) or a point cloud (faceless PLY, XYZ, NPY).
+
+    Scenes (GLB/GLTF, multi-object OBJ) are flattened with their node transforms applied.
+    Vertices are kept as stored (no merging). Raises PdtError for a missing, empty or
+    unparsable file, no vertices, non-finite coordinates, face indices out of range, and, with
+    `require_faces`, a file without faces.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise PdtError(f"{path}: file not found")
+    if not path.is_file():
+        raise PdtError(f"{path}: not a regular file")
+    if path.stat().st_size == 0:
+        raise PdtError(f"{path}: file is empty")
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        mesh = Mesh(_load_npy(path), None)
+    elif suffix == ".xyz":
+        mesh = Mesh(_load_xyz(path), None)
+    elif suffix in MESH_SUFFIXES:
+        mesh = _load_trimesh(path)
+    else:
+        known = ", ".join(MESH_SUFFIXES + POINT_SUFFIXES)
+        raise PdtError(f"{path}: unsupported file type {suffix or '(none)'!r}; expected one of {known}")
+    _check(path, mesh)
+    if require_faces and mesh.is_point_cloud:
+        raise PdtError(f"{path}: is a point cloud; this needs a mesh with faces")
+    return mesh
+
+
+def _load_npy(path: Path) -> np.ndarray:
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except Exception as exc:  # numpy raises ValueError/OSError/EOFError/UnpicklingError
+        raise PdtError(f"{path}: cannot be read as a .npy array ({exc})") from None
+    if arr.ndim != 2 or arr.shape[1] != 3 or not np.issubdtype(arr.dtype, np.number):
+        raise PdtError(f"{path}: expected a numeric (N, 3) array, got {arr.dtype} {arr.shape}")
+    return np.asarray(arr, dtype=np.float64)
+
+
+def _load_xyz(path: Path) -> np.ndarray:
+    try:
+        arr = np.loadtxt(path, dtype=np.float64, ndmin=2, comments="#")
+    except Exception as exc:
+        raise PdtError(f"{path}: cannot be parsed as an .xyz point list ({exc})") from None
+    if arr.size == 0:
+        raise PdtError(f"{path}: has no vertices")
+    if arr.shape[1] < 3:
+        raise PdtError(f"{path}: expected at least 3 numbers per line, got {arr.shape[1]}")
+    return np.ascontiguousarray(arr[:, :3])
+
+
+def _load_trimesh(path: Path) -> Mesh:
+    try:
+        loaded = trimesh.load(str(path), process=False)
+    except Exception as exc:  # trimesh raises many types for garbage input
+        raise PdtError(f"{path}: cannot be parsed as {path.suffix.lower()[1:].upper()} ({type(exc).__name__}: {exc})") from None
+    if isinstance(loaded, trimesh.Scene):
+        loaded = _flatten_scene(path, loaded)
+    if isinstance(loaded, trimesh.Trimesh):
+        vertices = np.asarray(loaded.vertices, dtype=np.float64)
+        faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
+        return Mesh(vertices, faces if len(faces) else None)
+    if isinstance(loaded, trimesh.PointCloud):
+        return Mesh(np.asarray(loaded.vertices, dtype=np.float64), None)
+    raise PdtError(f"{path}: contains no triangles or points (got {type(loaded).__name__})")
+
+
+def _flatten_scene(path: Path, scene: trimesh.Scene):
+    """Concatenate a scene's meshes (or, lacking meshes, its point clouds) in world space."""
+    meshes, clouds = [], []
+    for node in scene.graph.nodes_geometry:
+        transform, name = scene.graph[node]
+        geom = scene.geometry[name]
+        if isinstance(geom, trimesh.Trimesh) and len(geom.faces):
+            meshes.append(geom.copy().apply_transform(transform))
+        elif isinstance(geom, (trimesh.Trimesh, trimesh.PointCloud)) and len(geom.vertices):
+            clouds.append(trimesh.transform_points(np.asarray(geom.vertices, dtype=np.float64), transform))
+    if meshes:
+        return trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+    if clouds:
+        return trimesh.PointCloud(np.concatenate(clouds))
+    raise PdtError(f"{path}: has no vertices (the file holds no geometry)")
+
+
+def _check(path: Path, mesh: Mesh) -> None:
+    v = mesh.vertices
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise PdtError(f"{path}: vertices have shape {v.shape}, expected (V, 3)")
+    if len(v) == 0:
+        raise PdtError(f"{path}: has no vertices")
+    bad = ~np.isfinite(v).all(axis=1)
+    if bad.any():
+        raise PdtError(f"{path}: {int(bad.sum())} vertices have NaN or infinite coordinates (first is vertex {int(np.argmax(bad))})")
+    if mesh.faces is not None:
+        f = mesh.faces
+        if f.min() < 0 or f.max() >= len(v):
+            raise PdtError(f"{path}: face indices out of range (min {int(f.min())}, max {int(f.max())}, {len(v)} vertices)")
+
+
+def load_points_ply(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Read the vertex element of a PLY file (ASCII or binary, any scalar properties).
+
+    Returns points (N, 3) float64 and a dict of every other vertex property, name -> (N,)
+    array in its stored dtype. Reads back exactly what `save_points_ply` writes.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PdtError(f"{path}: file not found")
+    data = path.read_bytes()
+    if not data:
+        raise PdtError(f"{path}: file is empty")
+    fmt, elements, body = _parse_ply_header(path, data)
+    if not elements or elements[0][0] != "vertex":
+        raise PdtError(f"{path}: the first PLY element must be 'vertex'")
+    _, count, props = elements[0]
+    names = [name for name, _ in props]
+    if not {"x", "y", "z"} <= set(names):
+        raise PdtError(f"{path}: vertex element lacks x, y, z properties")
+    dtype = np.dtype([(name, _PLY_TYPES[t]) for name, t in props])
+    try:
+        if fmt == "ascii":
+            lines = body.decode("ascii").split("\n")
+            rows = [line.split() for line in lines if line.strip()][:count]
+            table = np.array([tuple(r[: len(props)]) for r in rows], dtype=dtype) if count else np.zeros(0, dtype)
+            if len(table) != count:
+                raise ValueError(f"expected {count} vertex lines, found {len(table)}")
+        else:
+            dtype = dtype.newbyteorder("<" if fmt == "binary_little_endian" else ">")
+            if len(body) < count * dtype.itemsize:
+                raise ValueError(f"file is truncated ({len(body)} bytes of {count * dtype.itemsize})")
+            table = np.frombuffer(body, dtype=dtype, count=count)
+    except (ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise PdtError(f"{path}: cannot read PLY vertices ({exc})") from None
+    points = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
+    extra = {n: table[n].astype(table[n].dtype.newbyteorder("=")) for n in names if n not in ("x", "y", "z")}
+    if not np.isfinite(points).all():
+        raise PdtError(f"{path}: points have NaN or infinite coordinates")
+    return points, extra
+
+
+_PLY_TYPES = {
+    "char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
+    "float": "f4", "double": "f8", "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2",
+    "int32": "i4", "uint32": "u4", "float32": "f4", "float64": "f8",
+}
+
+
+def _parse_ply_header(path: Path, data: bytes):
+    """Split a PLY file into (format, [(element, count, [(prop, type)])], body bytes)."""
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        raise PdtError(f"{path}: not a PLY file (no 'ply' magic or no end_header)")
+    body_start = data.find(b"\n", end) + 1
+    header = data[:end].decode("ascii", errors="replace").splitlines()
+    fmt, elements = None, []
+    for line in header[1:]:
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format" and len(words) >= 2:
+            fmt = words[1]
+        elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
+            elements.append((words[1], int(words[2]), []))
+        elif words[0] == "property" and elements:
+            if words[1] == "list":
+                if elements[-1][0] == "vertex":
+                    raise PdtError(f"{path}: list properties on vertices are not supported")
+                continue
+            if len(words) != 3 or words[1] not in _PLY_TYPES:
+                raise PdtError(f"{path}: bad PLY property line {line!r}")
+            elements[-1][2].append((words[2], words[1]))
+        else:
+            raise PdtError(f"{path}: bad PLY header line {line!r}")
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise PdtError(f"{path}: unknown PLY format {fmt!r}")
+    return fmt, elements, data[body_start:]
+
+
+# ---------------------------------------------------------------------------------------------
+# saving
+
+
+def atomic_write(path: str | os.PathLike, write_fn: Callable[[Path], None]) -> Path:
+    """Call `write_fn(tmp_path)` on a temporary file beside `path`, then rename it onto `path`.
+
+    The temporary name keeps the destination's suffix (for writers that infer the format).
+    If `write_fn` raises, the temporary file is removed, `path` is left untouched, and the
+    exception propagates. Returns `path` as a Path.
+    """
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise PdtError(f"{path}: directory {path.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        write_fn(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def save_points_ply(
+    path: str | os.PathLike,
+    points: np.ndarray,
+    extra: dict[str, np.ndarray] | None = None,
+    binary: bool = True,
+) -> Path:
+    """Write a vertex-only PLY: x, y, z as float32, plus one property per `extra` entry.
+
+    points: (N, 3) finite. extra: name -> (N,) array; floats are stored as float32,
+    integers and booleans as int32. binary=True writes binary little endian, else ASCII.
+    """
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise PdtError(f"{path}: points must have shape (N, 3), got {points.shape}")
+    if not np.isfinite(points).all():
+        raise PdtError(f"{path}: refusing to write NaN or infinite points")
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    columns = {"x": points[:, 0], "y": points[:, 1], "z": points[:, 2]}
+    for name, values in (extra or {}).items():
+        values = np.asarray(values)
+        if not name.isidentifier() or name in columns:
+            raise PdtError(f"{path}: bad or duplicate PLY property name {name!r}")
+        if values.shape != (len(points),):
+            raise PdtError(f"{path}: property {name!r} has shape {values.shape}, expected ({len(points)},)")
+        if np.issubdtype(values.dtype, np.floating):
+            fields.append((name, "<f4"))
+        elif np.issubdtype(values.dtype, np.integer) or values.dtype == bool:
+            fields.append((name, "<i4"))
+        else:
+            raise PdtError(f"{path}: property {name!r} has unsupported dtype {values.dtype}")
+        columns[name] = values
+    table = np.empty(len(points), dtype=fields)
+    for name in columns:
+        table[name] = columns[name]
+    type_names = {"<f4": "float", "<i4": "int"}
+    header = ["ply", f"format {'binary_little_endian' if binary else 'ascii'} 1.0", f"element vertex {len(points)}"]
+    header += [f"property {type_names[t]} {n}" for n, t in fields]
+    header = ("\n".join(header + ["end_header"]) + "\n").encode("ascii")
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(header)
+            if binary:
+                fh.write(table.tobytes())
+            else:
+                fmt = " ".join("%.9g" if t == "<f4" else "%d" for _, t in fields)
+                np.savetxt(fh, table, fmt=fmt)
+
+    return atomic_write(path, write)
+
+
+def save_mesh(path: str | os.PathLike, mesh: Mesh) -> Path:
+    """Write a mesh as OBJ, PLY, GLB, OFF or STL (format from the suffix), atomically.
+
+    A point cloud (faces None) can only be written as PLY (via `save_points_ply`).
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SAVE_MESH_SUFFIXES:
+        raise PdtError(f"{path}: cannot write {suffix or 'files without a suffix'}; use one of {', '.join(SAVE_MESH_SUFFIXES)}")
+    if mesh.is_point_cloud:
+        if suffix != ".ply":
+            raise PdtError(f"{path}: a point cloud can only be saved as .ply")
+        return save_points_ply(path, mesh.vertices)
+    tm = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, process=False)
+
+    def write(tmp: Path) -> None:
+        data = tm.export(file_type=suffix[1:])
+        with open(tmp, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+
+    return atomic_write(path, write)

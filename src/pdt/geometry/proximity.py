@@ -1,0 +1,68 @@
+"""Closest points on, and inside/outside tests against, a fixed triangle mesh (libigl)."""
+
+from __future__ import annotations
+
+import igl
+import numpy as np
+
+from pdt.errors import PdtError
+from pdt.geometry.sampling import face_areas_normals
+
+
+class SurfaceQuery:
+    """Nearest-surface queries against one mesh; the AABB tree is built once at construction.
+
+    vertices: (V, 3) float; faces: (F, 3) int. Copies are kept as C-contiguous float64 / int64,
+    the layout igl requires.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        if self.vertices.ndim != 2 or self.vertices.shape[1] != 3 or len(self.vertices) == 0:
+            raise PdtError(f"surface query needs (V, 3) vertices, got shape {self.vertices.shape}")
+        if self.faces.ndim != 2 or self.faces.shape[1] != 3 or len(self.faces) == 0:
+            raise PdtError(f"surface query needs (F, 3) triangles, got shape {self.faces.shape}")
+        if self.faces.min() < 0 or self.faces.max() >= len(self.vertices):
+            raise PdtError("surface query: face indices out of range")
+        self._tree = igl.AABB()
+        self._tree.init(self.vertices, self.faces)
+        self._normals: np.ndarray | None = None
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        """(F, 3) float64 unit normals (zero rows for zero-area faces), computed once."""
+        if self._normals is None:
+            self._normals = face_areas_normals(self.vertices, self.faces)[1]
+        return self._normals
+
+    def closest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """points (M, 3) -> closest surface points (M, 3) float64, squared distances (M,)
+        float64, index of the closest face (M,) int64."""
+        q = self._queries(points)
+        if len(q) == 0:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
+        sq_dist, face_index, closest = self._tree.squared_distance(self.vertices, self.faces, q)
+        return closest, sq_dist, face_index.astype(np.int64)
+
+    def closest_with_normals(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """points (M, 3) -> closest surface points (M, 3) and the unit normal of the closest
+        face (M, 3), both float64."""
+        closest, _, face_index = self.closest(points)
+        return closest, self.face_normals[face_index]
+
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """points (M, 3) -> (M,) bool, True where the fast winding number exceeds 0.5.
+
+        Meaningful for closed, consistently oriented meshes; robust to small holes."""
+        q = self._queries(points)
+        if len(q) == 0:
+            return np.zeros(0, dtype=bool)
+        return igl.fast_winding_number(self.vertices, self.faces, q) > 0.5
+
+    @staticmethod
+    def _queries(points: np.ndarray) -> np.ndarray:
+        q = np.ascontiguousarray(points, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 3:
+            raise PdtError(f"query points must have shape (M, 3), got {q.shape}")
+        return q

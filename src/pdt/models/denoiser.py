@@ -1,0 +1,83 @@
+"""The PDT denoiser eps_theta(x_t, t, P_ref) (paper Fig. 2).
+
+tokens F_in = F_ref + F_pos, where F_ref = PVCNN(P_ref) are per-point features of the reference
+points and F_pos = E_pos(x_t) is a learnable positional embedding of the noisy points. Token i is
+the noisy point paired with reference point i. F_ref does not depend on t or x_t: `encode` it once
+per shape and pass it to `forward` at every sampling step.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from pdt.config import ModelConfig
+from pdt.models.dit import DiTBlock, FinalLayer, TimestepEmbedder
+from pdt.models.pvcnn import PVCNN
+
+
+class FourierEmbedding(nn.Module):
+    """E_pos: (B, N, 3) -> (B, N, C): sin/cos of 2^k * pi * x for k < L, concatenated with x, then an MLP."""
+
+    def __init__(self, width: int, frequencies: int):
+        super().__init__()
+        self.register_buffer("freqs", (2.0 ** torch.arange(frequencies)) * math.pi, persistent=False)
+        self.mlp = nn.Sequential(nn.Linear(3 + 6 * frequencies, width), nn.SiLU(), nn.Linear(width, width))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        args = (x[..., None] * self.freqs).flatten(-2)  # (B, N, 3L)
+        return self.mlp(torch.cat([x, torch.sin(args), torch.cos(args)], dim=-1))
+
+
+class Denoiser(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
+        self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
+        self.t_embed = TimestepEmbedder(cfg.width)
+        self.blocks = nn.ModuleList([DiTBlock(cfg.width, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.depth)])
+        self.final = FinalLayer(cfg.width, 3)
+        self.initialize_weights()
+
+    def initialize_weights(self) -> None:
+        """DiT's initialisation: Xavier linears, N(0, 0.02) timestep MLP, zero adaLN and zero head."""
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+        for m in self.t_embed.mlp:
+            if isinstance(m, nn.Linear):
+                nn.init.normal_(m.weight, std=0.02)
+        for block in self.blocks:
+            nn.init.zeros_(block.adaLN_modulation[-1].weight)
+            nn.init.zeros_(block.adaLN_modulation[-1].bias)
+        nn.init.zeros_(self.final.adaLN_modulation[-1].weight)
+        nn.init.zeros_(self.final.adaLN_modulation[-1].bias)
+        nn.init.zeros_(self.final.linear.weight)
+        nn.init.zeros_(self.final.linear.bias)
+
+    def encode(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
+        """F_ref: reference points (B, N, 3) in the unit box [+ normals (B, N, 3)] -> (B, N, C)."""
+        if self.cfg.use_normals and normals is None:
+            raise ValueError("this model was configured with use_normals=True: pass the reference normals")
+        return self.reference_encoder(ref, normals)
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, f_ref: torch.Tensor | None = None,
+                ref: torch.Tensor | None = None, normals: torch.Tensor | None = None) -> torch.Tensor:
+        """x_t: (B, N, 3) noisy points (diffusion frame), t: (B,) step indices -> eps (B, N, 3).
+
+        Pass f_ref = encode(ref, normals) (B, N, C) when sampling; in training pass ref/normals.
+        """
+        if f_ref is None:
+            f_ref = self.encode(ref, normals)
+        tokens = f_ref + self.pos_embed(x_t)  # F_in = F_ref + F_pos, (B, N, C)
+        c = self.t_embed(t)  # (B, C)
+        for block in self.blocks:
+            tokens = block(tokens, c)
+        return self.final(tokens, c)  # (B, N, 3)
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())

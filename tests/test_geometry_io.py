@@ -1,0 +1,122 @@
+import numpy as np
+import pytest
+import trimesh
+
+from pdt.errors import PdtError
+from pdt.geometry.io import Mesh, atomic_write, load_mesh, load_points_ply, save_mesh, save_points_ply
+
+
+def _box() -> Mesh:
+    m = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    return Mesh(np.asarray(m.vertices, float), np.asarray(m.faces, np.int64))
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".ply", ".glb", ".off", ".stl"])
+def test_mesh_round_trip(tmp_path, suffix):
+    mesh = _box()
+    path = save_mesh(tmp_path / f"box{suffix}", mesh)
+    back = load_mesh(path, require_faces=True)
+    assert not back.is_point_cloud
+    assert back.vertices.dtype == np.float64 and back.faces.dtype == np.int64
+    # same surface: every loaded triangle matches an original triangle (as a set of corners)
+    def tris(m):
+        return sorted(tuple(sorted(map(tuple, np.round(m.vertices[f], 5)))) for f in m.faces)
+    assert tris(back) == tris(mesh)
+
+
+def test_glb_scene_transforms_applied(tmp_path):
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.creation.box(), transform=trimesh.transformations.translation_matrix([10, 0, 0]))
+    scene.add_geometry(trimesh.creation.box())
+    path = tmp_path / "scene.glb"
+    scene.export(path)
+    mesh = load_mesh(path)
+    assert len(mesh.faces) == 24
+    assert np.isclose(mesh.vertices[:, 0].max(), 10.5) and np.isclose(mesh.vertices[:, 0].min(), -0.5)
+
+
+def test_point_clouds(tmp_path):
+    pts = np.random.default_rng(0).normal(size=(50, 3))
+    np.save(tmp_path / "p.npy", pts)
+    np.savetxt(tmp_path / "p.xyz", pts)
+    save_points_ply(tmp_path / "p.ply", pts)
+    for name in ("p.npy", "p.xyz", "p.ply"):
+        m = load_mesh(tmp_path / name)
+        assert m.is_point_cloud and m.vertices.shape == (50, 3)
+        np.testing.assert_allclose(m.vertices, pts, atol=1e-6 * 5)
+        with pytest.raises(PdtError, match="is a point cloud; this needs a mesh with faces"):
+            load_mesh(tmp_path / name, require_faces=True)
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_points_ply_round_trip_with_extra(tmp_path, binary):
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-1, 1, size=(30, 3))
+    extra = {"size": rng.integers(0, 100, 30), "score": rng.random(30)}
+    save_points_ply(tmp_path / "e.ply", pts, extra, binary=binary)
+    back, got = load_points_ply(tmp_path / "e.ply")
+    np.testing.assert_allclose(back, pts.astype(np.float32))
+    assert set(got) == {"size", "score"}
+    np.testing.assert_array_equal(got["size"], extra["size"])
+    np.testing.assert_allclose(got["score"], extra["score"].astype(np.float32))
+    # trimesh reads it too
+    assert len(trimesh.load(tmp_path / "e.ply").vertices) == 30
+
+
+@pytest.mark.parametrize(
+    "name,content,message",
+    [
+        ("empty.obj", b"", "empty"),
+        ("garbage.ply", bytes(range(256)) * 4, "cannot be parsed"),
+        ("nan.obj", b"v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n", "NaN"),
+        ("novert.obj", b"# nothing here\n", "no vertices"),
+        ("bad.npy", b"\x93NUMPY garbage", "cannot be read"),
+        ("bad.xyz", b"1 2 three\n", "cannot be parsed"),
+        ("thing.abc", b"1 2 3", "unsupported file type"),
+    ],
+)
+def test_bad_input_raises_clear_error(tmp_path, name, content, message):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(PdtError, match=message) as info:
+        load_mesh(path)
+    assert str(path) in str(info.value)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(PdtError, match="not found"):
+        load_mesh(tmp_path / "nope.obj")
+
+
+def test_face_index_out_of_range(tmp_path):
+    path = tmp_path / "oob.off"
+    path.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n")
+    with pytest.raises(PdtError):
+        load_mesh(path)
+
+
+def test_atomic_write_leaves_nothing_when_writer_raises(tmp_path):
+    def broken(tmp):
+        tmp.write_text("partial")
+        raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        atomic_write(tmp_path / "out.txt", broken)
+    assert list(tmp_path.iterdir()) == []
+    # an existing file is left untouched
+    (tmp_path / "out.txt").write_text("old")
+    with pytest.raises(RuntimeError):
+        atomic_write(tmp_path / "out.txt", broken)
+    assert (tmp_path / "out.txt").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    atomic_write(tmp_path / "out.txt", lambda tmp: tmp.write_text("new"))
+    assert (tmp_path / "out.txt").read_text() == "new"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_save_rejects_bad_points(tmp_path):
+    with pytest.raises(PdtError):
+        save_points_ply(tmp_path / "x.ply", np.array([[0, 0, np.nan]]))
+    with pytest.raises(PdtError):
+        save_points_ply(tmp_path / "x.ply", np.zeros((3, 2)))
+    assert list(tmp_path.iterdir()) == []

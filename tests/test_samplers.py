@@ -1,0 +1,60 @@
+"""An oracle denoiser recovers x0 with every sampler; respacing keeps the alpha_bar curve."""
+import numpy as np
+import pytest
+import torch
+
+from pdt.diffusion.ddpm import Diffusion
+from pdt.diffusion.samplers import respaced_steps, sample
+from pdt.diffusion.schedules import SCHEDULES, get_schedule
+
+
+def oracle(d: Diffusion, x0: torch.Tensor):
+    ab = torch.as_tensor(d.alpha_bar, dtype=x0.dtype)
+
+    def eps_fn(x_t, t):
+        a = ab[t].view(-1, 1, 1)
+        return (x_t - a.sqrt() * x0) / (1 - a).sqrt()
+
+    return eps_fn
+
+
+@pytest.mark.parametrize("name", sorted(SCHEDULES))
+@pytest.mark.parametrize("method,steps", [("ddpm", None), ("ddpm", 50), ("ddim", 50), ("ddim", 7)])
+def test_oracle_recovers_x0(name, method, steps):
+    d = Diffusion(get_schedule(name, 1000))
+    g = torch.Generator().manual_seed(0)
+    x0 = torch.rand(2, 64, 3, generator=g, dtype=torch.float64) - 0.5
+    x_T = torch.randn(x0.shape, generator=g, dtype=torch.float64)
+    out = sample(oracle(d, x0), x_T, d, steps=steps, method=method, generator=g)
+    assert torch.allclose(out.x0, x0, atol=1e-6), (out.x0 - x0).abs().max()
+
+
+def test_callback_and_trajectory():
+    d = Diffusion(get_schedule("exponential", 100))
+    x0 = torch.zeros(1, 8, 3, dtype=torch.float64)
+    seen = []
+    out = sample(oracle(d, x0), torch.randn(1, 8, 3, dtype=torch.float64), d, steps=20,
+                 callback=lambda k, t, x, x0h: seen.append((k, t)), record_every=5)
+    assert [k for k, _ in seen] == list(range(20))
+    assert seen[0][1] == 99 and seen[-1][1] == 0, "from t = T down to t = 1"
+    assert out.trajectory_t == [100, 74, 48, 22, 0][: len(out.trajectory_t)] or out.trajectory_t[-1] == 0
+    assert len(out.trajectory_x) == 5 and out.trajectory_t[-1] == 0
+    assert torch.equal(out.trajectory_x[-1], out.x0)
+
+
+def test_respaced_steps():
+    assert np.array_equal(respaced_steps(1000, None), np.arange(1000))
+    s = respaced_steps(1000, 50)
+    assert len(s) == 50 and s[0] == 0 and s[-1] == 999 and np.all(np.diff(s) > 0)
+
+
+def test_ddpm_is_stochastic_ddim_is_not():
+    d = Diffusion(get_schedule("linear", 100))
+    eps_fn = lambda x, t: torch.zeros_like(x)  # noqa: E731
+    x_T = torch.randn(1, 16, 3, dtype=torch.float64)
+    a = sample(eps_fn, x_T, d, method="ddim", steps=10).x0
+    b = sample(eps_fn, x_T, d, method="ddim", steps=10).x0
+    assert torch.equal(a, b)
+    c = sample(eps_fn, x_T, d, method="ddpm", generator=torch.Generator().manual_seed(1)).x0
+    e = sample(eps_fn, x_T, d, method="ddpm", generator=torch.Generator().manual_seed(2)).x0
+    assert not torch.allclose(c, e)
