@@ -21,13 +21,13 @@ def test_points_on_surface_with_unit_normals():
 
 
 def test_area_weighting_and_zero_area_faces():
-    # triangle 0 has area 0.5, triangle 1 area 1.5 (ratio 1:3), triangle 2 has zero area
+    # triangle 1 has area 0.5, triangle 2 area 1.5 (ratio 1:3); triangles 0 and 3 have zero area
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [3, 0, 1], [0, 1, 1], [5, 5, 5]], float)
-    f = np.array([[0, 1, 2], [3, 4, 5], [6, 6, 6]])
+    f = np.array([[6, 6, 6], [0, 1, 2], [3, 4, 5], [0, 1, 1]])
     _, _, fidx = sample_surface(v, f, 40000, np.random.default_rng(1))
-    counts = np.bincount(fidx, minlength=3)
-    assert counts[2] == 0
-    assert abs(counts[1] / counts[0] - 3.0) < 0.15
+    counts = np.bincount(fidx, minlength=4)
+    assert counts[0] == 0 and counts[3] == 0
+    assert abs(counts[2] / counts[1] - 3.0) < 0.15
 
 
 def test_uniform_within_a_face():

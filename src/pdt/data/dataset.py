@@ -74,8 +74,12 @@ class ShapeDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         if not 0 <= i < self.length:
             raise IndexError(i)
-        rng = np.random.default_rng(self._key(i))
-        shape = self.shapes[i % len(self.shapes)]
+        return self.draw(i % len(self.shapes), np.random.default_rng(self._key(i)))
+
+    def draw(self, shape_index: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """One example of shape `shape_index` with all randomness from `rng` (used by the Trainer,
+        which seeds `rng` from the global sample number so that resumed runs draw the same data)."""
+        shape = self.shapes[shape_index]
         vertices, targets = self._augment(shape, rng)
         ref, normals, _ = sample_surface(vertices, shape.faces, self.num_points, rng)
         x0, _ = match(ref, targets)

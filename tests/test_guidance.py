@@ -1,0 +1,120 @@
+"""SGA: rho = 0 is exactly unguided sampling; rho > 0 moves points toward (or inside) the surface."""
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from pdt.diffusion.ddpm import Diffusion
+from pdt.diffusion.guidance import InwardGuidance, SurfaceGuidance
+from pdt.diffusion.samplers import sample
+from pdt.diffusion.schedules import get_schedule
+from pdt.geometry.proximity import SurfaceQuery
+
+SCALE = 2.0
+
+
+@pytest.fixture(scope="module")
+def cube():
+    m = trimesh.creation.box(extents=(0.6, 0.6, 0.6))
+    return SurfaceQuery(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64))
+
+
+def oracle(d, x0, settle=100):
+    """Knows x0 for t >= settle; below it predicts x0_hat = x_t (it trusts the current points), so that
+    an adjustment made by guidance persists, as with a trained network near convergence."""
+    ab = torch.as_tensor(d.alpha_bar, dtype=x0.dtype)
+
+    def eps_fn(x_t, t):
+        a = ab[t].view(-1, 1, 1)
+        late = (t < settle).view(-1, 1, 1)
+        return torch.where(late, x_t * (1 - a.sqrt()), x_t - a.sqrt() * x0) / (1 - a).sqrt()
+
+    return eps_fn
+
+
+def targets_off_surface(n=200, seed=0):
+    """Points 0.08 outside the faces of the cube of side 0.6, in the diffusion frame."""
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-0.3, 0.3, (n, 3))
+    axis = rng.integers(0, 3, n)
+    p[np.arange(n), axis] = np.sign(rng.standard_normal(n)) * 0.38
+    return torch.as_tensor(p * SCALE, dtype=torch.float64)[None]
+
+
+def run(d, x0, guidance, seed=0, steps=None, method="ddpm"):
+    g = torch.Generator().manual_seed(seed)
+    x_T = torch.randn(x0.shape, generator=g, dtype=torch.float64)
+    return sample(oracle(d, x0), x_T, d, guidance=guidance, generator=g, steps=steps, method=method).x0
+
+
+@pytest.mark.parametrize("kind", [SurfaceGuidance, InwardGuidance])
+@pytest.mark.parametrize("exact", [False, True])
+def test_rho_zero_is_unguided(cube, kind, exact):
+    d = Diffusion(get_schedule("exponential", 1000))
+    x0 = targets_off_surface()
+    plain = run(d, x0, None)
+    zero = run(d, x0, kind(cube, SCALE, rho=0.0, t_max=1000, exact=exact))
+    assert torch.equal(plain, zero)
+
+
+@pytest.mark.parametrize("exact", [False, True])
+def test_surface_guidance_pulls_to_surface(cube, exact):
+    d = Diffusion(get_schedule("exponential", 1000))
+    x0 = targets_off_surface()
+    dist = lambda x: np.sqrt(cube.closest((x[0] / SCALE).numpy())[1])  # noqa: E731
+    plain = dist(run(d, x0, None))
+    guided = dist(run(d, x0, SurfaceGuidance(cube, SCALE, rho=0.1, t_max=100, exact=exact)))
+    assert plain.mean() == pytest.approx(0.08, abs=1e-3)
+    assert guided.mean() < 0.25 * plain.mean()
+
+
+def test_exact_and_jacobian_free_agree_where_x0_hat_is_x_t(cube):
+    # below `settle` x0_hat = x_t: both gradients are 2 (x0_hat - c) up to 1/sqrt(alpha_bar) ~ 1
+    d = Diffusion(get_schedule("exponential", 1000))
+    x0 = targets_off_surface()
+    exact = run(d, x0, SurfaceGuidance(cube, SCALE, rho=0.1, t_max=100, exact=True))
+    free = run(d, x0, SurfaceGuidance(cube, SCALE, rho=0.1, t_max=100, exact=False))
+    assert torch.allclose(exact, free, atol=1e-3)
+
+
+def test_exact_gradient_matches_finite_difference(cube):
+    # a linear "network" eps = 0.5 x_t: x0_hat = (1 - 0.5 s) / sqrt(a) * x_t, so d x0_hat/d x_t is a scalar
+    d = Diffusion(get_schedule("linear", 100))
+    g = SurfaceGuidance(cube, SCALE, rho=1.0, t_max=100, exact=True)
+    x = (torch.rand(1, 10, 3, dtype=torch.float64) - 0.5) * 2
+    t = 50
+    a = d.alpha_bar[t]
+    x0_hat = (x - (1 - a) ** 0.5 * 0.5 * x) / a**0.5
+    jac = (1 - (1 - a) ** 0.5 * 0.5) / a**0.5
+
+    def eps_fn(x_t, tt):
+        return 0.5 * x_t
+
+    # the vector-Jacobian product the sampler takes, against the analytic chain rule
+    x_in = x.clone().requires_grad_(True)
+    x0h = (x_in - (1 - a) ** 0.5 * eps_fn(x_in, None)) / a**0.5
+    grad = torch.autograd.grad(x0h, x_in, grad_outputs=g.grad_x0(x0h.detach()))[0]
+    assert torch.allclose(grad, jac * g.grad_x0(x0_hat), atol=1e-10)
+
+
+def test_inward_guidance_ends_inside(cube):
+    d = Diffusion(get_schedule("exponential", 1000))
+    x0 = targets_off_surface()
+    plain = run(d, x0, None)
+    guided = run(d, x0, InwardGuidance(cube, SCALE, rho=0.1, t_max=100))
+    assert not cube.inside((plain[0] / SCALE).numpy()).any()
+    inside = cube.inside((guided[0] / SCALE).numpy())
+    assert inside.all()
+
+
+def test_inward_push_moves_toward_medial_axis(cube):
+    # targets already inside, near the faces: the inward push moves them deeper
+    d = Diffusion(get_schedule("exponential", 1000))
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-0.2, 0.2, (100, 3))
+    p[:, 0] = 0.25
+    x0 = torch.as_tensor(p * SCALE, dtype=torch.float64)[None]
+    depth = lambda x: np.sqrt(cube.closest((x[0] / SCALE).numpy())[1])  # noqa: E731
+    plain = depth(run(d, x0, None)).mean()
+    guided = depth(run(d, x0, InwardGuidance(cube, SCALE, rho=0.1, t_max=100, push=0.01))).mean()
+    assert guided > plain + 0.01
