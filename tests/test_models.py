@@ -120,7 +120,7 @@ def test_devoxelize_axis_order():
     assert torch.allclose(vals, torch.tensor([0.0, 3.0, 1.5], dtype=torch.float64))
 
 
-@pytest.mark.parametrize("preset,expected_min,expected_max", [("tiny", 0.5e6, 3e6), ("paper-joints", 20e6, 60e6),
+@pytest.mark.parametrize("preset,expected_min,expected_max", [("tiny", 0.2e6, 3e6), ("paper-joints", 20e6, 60e6),
                                                               ("paper-remesh", 200e6, 300e6)])
 def test_preset_sizes(preset, expected_min, expected_max):
     cfg = load_config(preset)

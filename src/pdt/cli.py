@@ -30,7 +30,7 @@ def _sample(a: argparse.Namespace) -> int:
     mesh = load_mesh(a.input)  # fail on bad input before loading the model
     model = api.load(a.checkpoint, device=a.device)
     res = api.sample(model, mesh, num_points=a.points, steps=a.steps, sampler=a.sampler,
-                     sga="none" if a.no_sga else None, seed=a.seed, threshold=a.threshold,
+                     sga="none" if a.no_sga else None, seed=a.seed, threshold=a.threshold, min_cluster=a.min_cluster,
                      trajectory_every=a.trajectory_every if a.trajectory else 0, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
@@ -79,7 +79,7 @@ def _demo(a: argparse.Namespace) -> int:
     from pdt.geometry.io import Mesh, save_mesh
 
     out = Path(a.out)
-    cfg = load_config("tiny", [f"train.max_minutes={a.minutes}", "train.steps=100000", "data.num_shapes=4"])
+    cfg = load_config("tiny", [f"train.max_minutes={a.minutes}", "train.steps=100000"])
     print(f"[1/3] training the 'tiny' preset for {a.minutes} min on {cfg.data.num_shapes} procedural polyhedra -> {out}")
     ckpt = api.train(cfg, out / "run", progress=not a.quiet)
     model = api.load(ckpt)
@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-sga", action="store_true", help="disable sampling gradient adjustment")
     s.add_argument("--points", type=int, default=None, help="number of reference points N")
     s.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
+    s.add_argument("--min-cluster", type=int, default=None, help="drop clusters with fewer points")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--trajectory", action="store_true", help="record x_t and the x0 estimate")
     s.add_argument("--trajectory-every", type=int, default=20, help="record every K steps")

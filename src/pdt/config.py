@@ -65,7 +65,7 @@ class DataConfig:
     scale_min: float = 1.0  # augment: random uniform scale in [scale_min, scale_max]
     scale_max: float = 1.0
     workers: int = 0  # DataLoader worker processes
-    cache: str = ""  # path of a processed-shape cache (.npz); empty: no cache
+    cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
     def validate(self) -> None:
         _check(self.source == "procedural", f"data.source must be 'procedural', got {self.source!r}")

@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from pdt.checkpoint import load_checkpoint, load_weights, save_checkpoint, split_prefix
 from pdt.config import Config
-from pdt.data.dataset import ShapeDataset
+from pdt.data.dataset import ShapeDataset, cached_shapes
 from pdt.data.procedural import procedural_shapes
 from pdt.diffusion.ddpm import Diffusion
 from pdt.diffusion.schedules import get_schedule
@@ -64,7 +64,9 @@ class _Range(torch.utils.data.Sampler):
 
 def build_shapes(cfg: Config) -> ShapeDataset:
     d = cfg.data
-    shapes = procedural_shapes(d.num_shapes, d.seed)
+    build = lambda: procedural_shapes(d.num_shapes, d.seed)  # noqa: E731
+    # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
+    shapes = cached_shapes(Path(d.cache) / f"procedural-n{d.num_shapes}-seed{d.seed}.npz", build) if d.cache else build()
     scale = (d.scale_min, d.scale_max) if (d.scale_min, d.scale_max) != (1.0, 1.0) else None
     return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale)
 

@@ -1,0 +1,84 @@
+"""Trainer: checkpoint round trip, exact resume, DDP on two CPU processes, logs."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from pdt import api
+from pdt.checkpoint import load_checkpoint
+from pdt.config import load_config
+from pdt.errors import PdtError
+from pdt.training import Trainer
+
+SMALL = ["data.num_shapes=4", "data.num_points=64", "model.width=32", "model.depth=2", "model.heads=4",
+         "model.pvcnn_channels=[8,8]", "model.pvcnn_resolutions=[6,4]", "train.batch_size=2", "train.log_every=2",
+         "train.warmup_steps=3"]
+
+
+def _params(module):
+    return {k: v.clone() for k, v in module.state_dict().items()}
+
+
+def test_exact_resume(tmp_path):
+    cfg = load_config("tiny", SMALL + ["train.steps=6"])
+    full = Trainer(cfg, tmp_path / "full", progress=False)
+    full.fit()
+    part = Trainer(load_config("tiny", SMALL + ["train.steps=3"]), tmp_path / "part", progress=False)
+    part.fit()
+    resumed = Trainer(cfg, tmp_path / "part", resume=True, progress=False)
+    assert resumed.step == 3
+    resumed.fit()
+    assert resumed.step == 6
+    a, b = _params(full.model), _params(resumed.model)
+    assert all(torch.equal(a[k], b[k]) for k in a), "N + resume + M steps == N + M steps"
+    ea, eb = _params(full.ema), _params(resumed.ema)
+    assert all(torch.equal(ea[k], eb[k]) for k in ea)
+    init = _params(Trainer(cfg, tmp_path / "fresh", progress=False).model)
+    assert any(not torch.equal(a[k], init[k]) for k in a), "training changed the weights"
+    lines = [json.loads(s) for s in (tmp_path / "full" / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in lines] == [2, 4, 6] and all(r["loss"] > 0 and r["points_per_s"] > 0 for r in lines)
+
+
+def test_checkpoint_round_trip(tmp_path):
+    cfg = load_config("tiny", SMALL + ["train.steps=2"])
+    t = Trainer(cfg, tmp_path, progress=False)
+    path = t.fit()
+    c2, tensors, state = load_checkpoint(path)
+    assert c2 == cfg and state["step"] == 2
+    model = api.load(path, weights="model")
+    assert all(torch.equal(v, t.model.state_dict()[k]) for k, v in model.denoiser.state_dict().items())
+    ema = api.load(path)
+    assert all(torch.equal(v, t.ema.state_dict()[k]) for k, v in ema.denoiser.state_dict().items())
+    assert model.config == cfg and ema.step == 2
+
+
+def test_resume_needs_checkpoint_and_same_model(tmp_path):
+    with pytest.raises(PdtError, match="no checkpoint"):
+        Trainer(load_config("tiny", SMALL), tmp_path / "none", resume=True, progress=False)
+    Trainer(load_config("tiny", SMALL + ["train.steps=1"]), tmp_path / "a", progress=False).fit()
+    with pytest.raises(PdtError, match="another model"):
+        Trainer(load_config("tiny", SMALL + ["model.width=64"]), tmp_path / "a", resume=True, progress=False)
+
+
+def test_bfloat16_training_runs(tmp_path):
+    t = Trainer(load_config("tiny", SMALL + ["train.steps=3", "train.precision=bfloat16"]), tmp_path, progress=False)
+    t.fit()
+    assert all(torch.isfinite(p).all() for p in t.model.parameters())
+    assert next(t.model.parameters()).dtype == torch.float32, "autocast keeps float32 master weights"
+
+
+def test_ddp_two_processes_end_identical(tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+           str(Path(__file__).parent / "ddp_worker.py"), str(tmp_path)]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-3000:]
+    a, b = load_file(tmp_path / "rank0.safetensors"), load_file(tmp_path / "rank1.safetensors")
+    assert all(torch.equal(a[k], b[k]) for k in a), "gradients are averaged across ranks"
+    _, ckpt, state = load_checkpoint(tmp_path / "checkpoint.safetensors")
+    assert state["step"] == 3 and all(torch.equal(ckpt[f"model.{k}"], a[k]) for k in a)
