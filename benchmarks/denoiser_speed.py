@@ -1,0 +1,146 @@
+"""Denoiser throughput on CPU: float32 vs bfloat16 autocast, forward and forward+backward, against
+this machine's dense matmul rate, all measured side by side in one run (interleaved, medians).
+
+Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denoiser_speed.py [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import torch  # noqa: E402
+
+from _common import autocast, count_flops, matmul_rate, median, print_header, randomize_, timed  # noqa: E402
+from pdt.config import load_config  # noqa: E402
+from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
+
+MM_SIZES = (2048, 4096)
+
+
+def parse_args() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--presets", nargs="+", default=["small", "paper-joints", "paper-remesh"])
+    p.add_argument("--points", nargs="+", type=int, default=[2048, 8192], help="N values (batch is 1)")
+    p.add_argument("--repeats", type=int, default=3, help="timed repetitions of each case (median)")
+    p.add_argument("--skip-backward-above", type=float, default=3000.0, metavar="GFLOP",
+                   help="skip forward+backward for cases whose forward exceeds this many GFLOP "
+                        "(default 3000: only paper-remesh at N=8192, ~7.7 TFLOP forward)")
+    p.add_argument("--threads", type=int, default=0, help="torch.set_num_threads (0: leave torch's default)")
+    p.add_argument("--quick", action="store_true", help="smoke run: small preset, N=2048, 2 repeats")
+    a = p.parse_args()
+    if a.quick:
+        a.presets, a.points, a.repeats = ["small"], [2048], 2
+    return a
+
+
+def make_case(net: Denoiser, n: int, precision: str, backward: bool):
+    g = torch.Generator().manual_seed(0)
+    ref = torch.rand(1, n, 3, generator=g) - 0.5
+    normals = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1)
+    x_t = torch.randn(1, n, 3, generator=g)
+    t = torch.tensor([500])
+
+    def fwd():
+        with torch.no_grad(), autocast(precision):
+            return net(x_t, t, f_ref=net.encode(ref, normals))
+
+    def fwd_bwd():
+        net.zero_grad(set_to_none=True)
+        with autocast(precision):
+            eps = net(x_t, t, f_ref=net.encode(ref, normals))
+        eps.float().square().mean().backward()
+
+    return fwd_bwd if backward else fwd
+
+
+def main() -> None:
+    a = parse_args()
+    if a.threads:
+        torch.set_num_threads(a.threads)
+    print_header("denoiser_speed: PDT denoiser (encode + forward) throughput, batch 1")
+    print(f"presets {a.presets} | N {a.points} | repeats {a.repeats} | skip fwd+bwd when forward > "
+          f"{a.skip_backward_above:g} GFLOP")
+    print("FLOPs: torch.utils.flop_counter.FlopCounterMode (matmul/conv/attention only; the CPU "
+          "flash-attention ops are mapped to torch's SDPA formulas)")
+    mm = {("f32", s): [] for s in MM_SIZES} | {("bf16", s): [] for s in MM_SIZES}
+
+    def sample_matmul(tries: int) -> None:
+        for (prec, s), xs in mm.items():
+            xs.append(matmul_rate(torch.float32 if prec == "f32" else torch.bfloat16, s, tries))
+
+    sample_matmul(3)
+    rows, t_start = [], time.perf_counter()
+    for preset in a.presets:
+        cfg = load_config(preset)
+        torch.manual_seed(0)
+        net = randomize_(Denoiser(cfg.model))
+        params = parameter_count(net)
+        for n in a.points:
+            cases = {}
+            for prec in ("f32", "bf16"):
+                cases[(prec, "fwd")] = make_case(net, n, prec, False)
+            fwd_gflop = count_flops(cases[("f32", "fwd")]) / 1e9
+            if fwd_gflop <= a.skip_backward_above:
+                for prec in ("f32", "bf16"):
+                    cases[(prec, "fwd+bwd")] = make_case(net, n, prec, True)
+            flops = {k: count_flops(fn) / 1e9 for k, fn in cases.items()}  # also a warm-up of each case
+            times = {k: [] for k in cases}
+            keys = list(cases)
+            for r in range(a.repeats):
+                order = keys[r % len(keys):] + keys[:r % len(keys)]  # rotate to spread drift evenly
+                for k in order:
+                    times[k].append(timed(cases[k]))
+                sample_matmul(1)  # the matmul rate is sampled between repetitions too
+                print(f"  [{preset} N={n}] repeat {r + 1}/{a.repeats} done "
+                      f"({time.perf_counter() - t_start:.0f} s elapsed)", flush=True)
+            for k in keys:
+                rows.append(dict(preset=preset, params=params, n=n, prec=k[0], pass_=k[1],
+                                 s=median(times[k]), gflop=flops[k], all=times[k]))
+            skipped = "" if ("f32", "fwd+bwd") in cases else " (fwd+bwd skipped: --skip-backward-above)"
+            print(f"  [{preset} N={n}] {params / 1e6:.1f}M params, forward {fwd_gflop:.0f} GFLOP{skipped}")
+        del net
+
+    rate = {k: max(v) for k, v in mm.items()}
+    f32_mm, bf16_mm = max(rate[("f32", s)] for s in MM_SIZES), max(rate[("bf16", s)] for s in MM_SIZES)
+    print("\nDense matmul rate of this machine (best over the run, square n x n):")
+    for (prec, s), v in rate.items():
+        print(f"  {prec:5s} n={s}: {v:7.1f} GFLOP/s   (median of samples {median(mm[(prec, s)]):7.1f})")
+    print(f"  reference rates: float32 {f32_mm:.1f} GFLOP/s, bfloat16 {bf16_mm:.1f} GFLOP/s")
+
+    by_key = {(r["preset"], r["n"], r["prec"], r["pass_"]): r for r in rows}
+    print("\n| preset | N | precision | pass | ms (median) | GFLOP | GFLOP/s | / f32 matmul | / bf16 matmul "
+          "| bf16 speed-up |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        gfs = r["gflop"] / r["s"]
+        bf = f"{gfs / bf16_mm:.2f}" if r["prec"] == "bf16" else ""
+        su = ""
+        if r["prec"] == "bf16":
+            su = f"{by_key[(r['preset'], r['n'], 'f32', r['pass_'])]['s'] / r['s']:.2f}x"
+        print(f"| {r['preset']} | {r['n']} | {r['prec']} | {r['pass_']} | {r['s'] * 1e3:.0f} | {r['gflop']:.1f} | "
+              f"{gfs:.1f} | {gfs / f32_mm:.2f} | {bf} | {su} |")
+    print("\nall timings (s), in repetition order:")
+    for r in rows:
+        print(f"  {r['preset']} N={r['n']} {r['prec']} {r['pass_']}: {', '.join(f'{x:.3f}' for x in r['all'])}")
+
+    print("\nTargets:")
+    k = ("paper-joints", 2048, "f32", "fwd+bwd")
+    if k in by_key:
+        ratio = by_key[k]["gflop"] / by_key[k]["s"] / f32_mm
+        print(f"  (a) paper-joints N=2048 float32 fwd+bwd >= 60% of the float32 matmul rate: "
+              f"{ratio * 100:.0f}% -> {'PASS' if ratio >= 0.6 else 'FAIL'}")
+    else:
+        print("  (a) paper-joints N=2048 float32 fwd+bwd: not measured in this run")
+    print("  (b) bfloat16 autocast >= 1.8x faster than float32:")
+    for r in rows:
+        if r["prec"] == "bf16":
+            su = by_key[(r["preset"], r["n"], "f32", r["pass_"])]["s"] / r["s"]
+            print(f"      {r['preset']:13s} N={r['n']:5d} {r['pass_']:8s}: {su:.2f}x -> {'PASS' if su >= 1.8 else 'FAIL'}")
+    print(f"\ntotal time {time.perf_counter() - t_start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
