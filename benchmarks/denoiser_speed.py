@@ -18,6 +18,7 @@ from pdt.config import load_config  # noqa: E402
 from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 
 MM_SIZES = (2048, 4096)
+WARMUP_BELOW_GFLOP = 300.0  # untimed warm-up call of each case below this forward cost
 
 
 def parse_args() -> argparse.Namespace:
@@ -25,9 +26,12 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--presets", nargs="+", default=["small", "paper-joints", "paper-remesh"])
     p.add_argument("--points", nargs="+", type=int, default=[2048, 8192], help="N values (batch is 1)")
     p.add_argument("--repeats", type=int, default=3, help="timed repetitions of each case (median)")
-    p.add_argument("--skip-backward-above", type=float, default=3000.0, metavar="GFLOP",
-                   help="skip forward+backward for cases whose forward exceeds this many GFLOP "
-                        "(default 3000: only paper-remesh at N=8192, ~7.7 TFLOP forward)")
+    p.add_argument("--skip-backward-above", type=float, default=400.0, metavar="GFLOP",
+                   help="skip forward+backward where the forward exceeds this many GFLOP (default 400: "
+                        "fwd+bwd only for small and paper-joints at N=2048; use 1e9 to time all)")
+    p.add_argument("--group-seconds", type=float, default=90.0, metavar="S",
+                   help="stop repeating a (preset, N) group once another repetition would exceed "
+                        "this wall time (at least 1 repetition; 0: always --repeats)")
     p.add_argument("--threads", type=int, default=0, help="torch.set_num_threads (0: leave torch's default)")
     p.add_argument("--quick", action="store_true", help="smoke run: small preset, N=2048, 2 repeats")
     a = p.parse_args()
@@ -37,11 +41,12 @@ def parse_args() -> argparse.Namespace:
 
 
 def make_case(net: Denoiser, n: int, precision: str, backward: bool):
+    dev = next(net.parameters()).device  # "meta" for FLOP counting without computing
     g = torch.Generator().manual_seed(0)
-    ref = torch.rand(1, n, 3, generator=g) - 0.5
-    normals = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1)
-    x_t = torch.randn(1, n, 3, generator=g)
-    t = torch.tensor([500])
+    ref = (torch.rand(1, n, 3, generator=g) - 0.5).to(dev)
+    normals = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1).to(dev)
+    x_t = torch.randn(1, n, 3, generator=g).to(dev)
+    t = torch.tensor([500], device=dev)
 
     def fwd():
         with torch.no_grad(), autocast(precision):
@@ -61,10 +66,11 @@ def main() -> None:
     if a.threads:
         torch.set_num_threads(a.threads)
     print_header("denoiser_speed: PDT denoiser (encode + forward) throughput, batch 1")
-    print(f"presets {a.presets} | N {a.points} | repeats {a.repeats} | skip fwd+bwd when forward > "
-          f"{a.skip_backward_above:g} GFLOP")
-    print("FLOPs: torch.utils.flop_counter.FlopCounterMode (matmul/conv/attention only; the CPU "
-          "flash-attention ops are mapped to torch's SDPA formulas)")
+    print(f"presets {a.presets} | N {a.points} | repeats {a.repeats} (fewer when a group would pass "
+          f"{a.group_seconds:g} s) | skip fwd+bwd when forward > {a.skip_backward_above:g} GFLOP")
+    print("GFLOP: model FLOPs from torch.utils.flop_counter.FlopCounterMode on the meta device (matmul, "
+          "conv, attention; elementwise ops not counted; attention backward as in the math path, "
+          "i.e. without the flash kernel's recomputation)")
     mm = {("f32", s): [] for s in MM_SIZES} | {("bf16", s): [] for s in MM_SIZES}
 
     def sample_matmul(tries: int) -> None:
@@ -77,31 +83,39 @@ def main() -> None:
         cfg = load_config(preset)
         torch.manual_seed(0)
         net = randomize_(Denoiser(cfg.model))
+        with torch.device("meta"):
+            meta_net = Denoiser(cfg.model)
         params = parameter_count(net)
         for n in a.points:
-            cases = {}
-            for prec in ("f32", "bf16"):
-                cases[(prec, "fwd")] = make_case(net, n, prec, False)
-            fwd_gflop = count_flops(cases[("f32", "fwd")]) / 1e9
-            if fwd_gflop <= a.skip_backward_above:
-                for prec in ("f32", "bf16"):
-                    cases[(prec, "fwd+bwd")] = make_case(net, n, prec, True)
-            flops = {k: count_flops(fn) / 1e9 for k, fn in cases.items()}  # also a warm-up of each case
+            fwd_gflop = count_flops(make_case(meta_net, n, "f32", False)) / 1e9
+            passes = ["fwd"] + (["fwd+bwd"] if fwd_gflop <= a.skip_backward_above else [])
+            keys = [(prec, ps) for ps in passes for prec in ("f32", "bf16")]
+            cases = {k: make_case(net, n, k[0], k[1] == "fwd+bwd") for k in keys}
+            # FLOPs are counted on the meta device (shapes only, no compute); same ops in both precisions
+            flops = {k: count_flops(make_case(meta_net, n, k[0], k[1] == "fwd+bwd")) / 1e9 for k in keys}
+            skipped = "" if "fwd+bwd" in passes else " (fwd+bwd skipped: --skip-backward-above)"
+            print(f"  [{preset} N={n}] {params / 1e6:.1f}M params, forward {fwd_gflop:.0f} GFLOP{skipped}",
+                  flush=True)
+            if fwd_gflop < WARMUP_BELOW_GFLOP:
+                for fn in cases.values():
+                    fn()  # warm-up (allocator, oneDNN primitives); heavy cases amortise it anyway
             times = {k: [] for k in cases}
-            keys = list(cases)
+            t_group = time.perf_counter()
             for r in range(a.repeats):
                 order = keys[r % len(keys):] + keys[:r % len(keys)]  # rotate to spread drift evenly
+                t_rep = time.perf_counter()
                 for k in order:
                     times[k].append(timed(cases[k]))
                 sample_matmul(1)  # the matmul rate is sampled between repetitions too
-                print(f"  [{preset} N={n}] repeat {r + 1}/{a.repeats} done "
-                      f"({time.perf_counter() - t_start:.0f} s elapsed)", flush=True)
+                now = time.perf_counter()
+                print(f"  [{preset} N={n}] repeat {r + 1}/{a.repeats} done ({now - t_start:.0f} s elapsed)",
+                      flush=True)
+                if a.group_seconds and now - t_group + (now - t_rep) > a.group_seconds:
+                    break
             for k in keys:
                 rows.append(dict(preset=preset, params=params, n=n, prec=k[0], pass_=k[1],
                                  s=median(times[k]), gflop=flops[k], all=times[k]))
-            skipped = "" if ("f32", "fwd+bwd") in cases else " (fwd+bwd skipped: --skip-backward-above)"
-            print(f"  [{preset} N={n}] {params / 1e6:.1f}M params, forward {fwd_gflop:.0f} GFLOP{skipped}")
-        del net
+        del net, meta_net
 
     rate = {k: max(v) for k, v in mm.items()}
     f32_mm, bf16_mm = max(rate[("f32", s)] for s in MM_SIZES), max(rate[("bf16", s)] for s in MM_SIZES)
@@ -122,7 +136,7 @@ def main() -> None:
             su = f"{by_key[(r['preset'], r['n'], 'f32', r['pass_'])]['s'] / r['s']:.2f}x"
         print(f"| {r['preset']} | {r['n']} | {r['prec']} | {r['pass_']} | {r['s'] * 1e3:.0f} | {r['gflop']:.1f} | "
               f"{gfs:.1f} | {gfs / f32_mm:.2f} | {bf} | {su} |")
-    print("\nall timings (s), in repetition order:")
+    print("\nall timings (s), in repetition order (the number of values is the number of repetitions):")
     for r in rows:
         print(f"  {r['preset']} N={r['n']} {r['prec']} {r['pass_']}: {', '.join(f'{x:.3f}' for x in r['all'])}")
 
