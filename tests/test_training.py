@@ -65,6 +65,27 @@ def test_resume_needs_checkpoint_and_same_model(tmp_path):
         Trainer(load_config("tiny", SMALL + ["model.width=64"]), tmp_path / "a", resume=True, progress=False)
 
 
+def test_loader_workers_draw_the_same_data(tmp_path):
+    a = Trainer(load_config("tiny", SMALL + ["train.steps=2"]), tmp_path / "w0", progress=False)
+    a.fit()
+    b = Trainer(load_config("tiny", SMALL + ["train.steps=2", "data.workers=2"]), tmp_path / "w2", progress=False)
+    b.fit()
+    pa, pb = _params(a.model), _params(b.model)
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+
+
+def test_tensorboard_and_cache(tmp_path):
+    pytest.importorskip("tensorboard")
+    cfg = load_config("tiny", SMALL + ["train.steps=2", "train.tensorboard=true", f"data.cache={tmp_path / 'cache'}"])
+    Trainer(cfg, tmp_path / "run", progress=False).fit()
+    assert any((tmp_path / "run" / "tensorboard").iterdir())
+    cached = list((tmp_path / "cache").glob("*.npz"))
+    assert len(cached) == 1
+    again = Trainer(cfg, tmp_path / "run2", progress=False)  # reads the cache
+    assert [s.name for s in again.shapes.shapes] == [s.name for s in Trainer(
+        load_config("tiny", SMALL), tmp_path / "run3", progress=False).shapes.shapes]
+
+
 def test_bfloat16_training_runs(tmp_path):
     t = Trainer(load_config("tiny", SMALL + ["train.steps=3", "train.precision=bfloat16"]), tmp_path, progress=False)
     t.fit()

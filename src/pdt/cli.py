@@ -30,7 +30,7 @@ def _sample(a: argparse.Namespace) -> int:
     mesh = load_mesh(a.input)  # fail on bad input before loading the model
     model = api.load(a.checkpoint, device=a.device)
     res = api.sample(model, mesh, num_points=a.points, steps=a.steps, sampler=a.sampler,
-                     sga="none" if a.no_sga else None, seed=a.seed, threshold=a.threshold, min_cluster=a.min_cluster,
+                     sga="none" if a.no_sga else None, rho=a.rho, exact_sga=a.exact_sga or None, seed=a.seed, threshold=a.threshold, min_cluster=a.min_cluster,
                      trajectory_every=a.trajectory_every if a.trajectory else 0, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
@@ -121,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--steps", type=int, default=None, help="number of sampling steps (default: the checkpoint's, all T)")
     s.add_argument("--sampler", choices=["ddpm", "ddim"], default=None)
     s.add_argument("--no-sga", action="store_true", help="disable sampling gradient adjustment")
+    s.add_argument("--rho", type=float, default=None, help="SGA step size rho (default: the checkpoint's)")
+    s.add_argument("--exact-sga", action="store_true", help="SGA gradient through the network (slower)")
     s.add_argument("--points", type=int, default=None, help="number of reference points N")
     s.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
     s.add_argument("--min-cluster", type=int, default=None, help="drop clusters with fewer points")
