@@ -66,7 +66,11 @@ def build_shapes(cfg: Config) -> ShapeDataset:
     d = cfg.data
     build = lambda: procedural_shapes(d.num_shapes, d.seed)  # noqa: E731
     # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
-    shapes = cached_shapes(Path(d.cache) / f"procedural-n{d.num_shapes}-seed{d.seed}.npz", build) if d.cache else build()
+    if d.cache:
+        Path(d.cache).mkdir(parents=True, exist_ok=True)
+        shapes = cached_shapes(Path(d.cache) / f"procedural-n{d.num_shapes}-seed{d.seed}.npz", build)
+    else:
+        shapes = build()
     scale = (d.scale_min, d.scale_max) if (d.scale_min, d.scale_max) != (1.0, 1.0) else None
     return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale)
 
