@@ -20,8 +20,9 @@ import torch  # noqa: E402
 from _common import median, print_header, randomize_, timed  # noqa: E402
 from pdt.api import PDTModel, sample  # noqa: E402
 from pdt.config import load_config  # noqa: E402
-from pdt.data.procedural import procedural_shapes  # noqa: E402
-from pdt.geometry.io import Mesh  # noqa: E402
+import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
+from pdt.geometry.io import Mesh, load_mesh  # noqa: E402
 from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 from pdt.training import build_diffusion  # noqa: E402
 
@@ -39,6 +40,8 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--sga-steps", type=int, default=5, help="S: SGA overhead from runs of S and 2S steps")
     p.add_argument("--repeats", type=int, default=3, help="interleaved repetitions of the SGA comparison")
     p.add_argument("--rho", type=float, default=0.05, help="SGA step size (> 0)")
+    p.add_argument("--mesh", default=None,
+                   help="input mesh (default: a dense 20,480-face icosphere, so SGA's closest-point queries cost what they cost on real inputs)")
     p.add_argument("--threads", type=int, default=0, help="torch.set_num_threads (0: torch's default)")
     p.add_argument("--quick", action="store_true", help="smoke run: N=512, steps 5 10, S=3, 2 repeats")
     a = p.parse_args()
@@ -61,11 +64,14 @@ def main() -> None:
     dev = torch.device("cpu")
     model = PDTModel(cfg, net, build_diffusion(cfg), 0, dev)
     model_all = PDTModel(cfg_all, net, build_diffusion(cfg_all), 0, dev)
-    s = procedural_shapes(1, 0)[0]
-    mesh = Mesh(s.vertices, s.faces)
+    if a.mesh:
+        mesh, name = load_mesh(a.mesh, require_faces=True), a.mesh
+    else:
+        ico = trimesh.creation.icosphere(subdivisions=5)
+        mesh, name = Mesh(np.asarray(ico.vertices, dtype=np.float64), np.asarray(ico.faces, dtype=np.int64)), "icosphere-5"
     sc = cfg.sample
-    print(f"{parameter_count(net) / 1e6:.1f}M params | shape {s.name}: {len(s.vertices)} vertices, "
-          f"{len(s.faces)} faces | T={model.diffusion.T} | sampler {sc.sampler}")
+    print(f"{parameter_count(net) / 1e6:.1f}M params | shape {name}: {len(mesh.vertices)} vertices, "
+          f"{len(mesh.faces)} faces | T={model.diffusion.T} | sampler {sc.sampler}")
     sample(model, mesh, num_points=a.points, steps=2, sga="none")  # warm-up
 
     t0 = time.perf_counter()
