@@ -1,0 +1,119 @@
+"""Constrained QEM decimation (Garland & Heckbert 1997) with locked vertices, through OpenMesh.
+
+OpenMesh's decimater collapses halfedges onto existing vertices, ranked by the quadric error, and
+never removes a locked vertex; a normal-flipping module rejects collapses that turn a face by more
+than `max_normal_deviation` degrees (no fold-overs). Output vertices are therefore a subset of the
+input vertices, and every locked vertex survives at exactly its input position.
+
+`constrained_qem` collapses every unlocked vertex it can (the paper's remeshing step: predicted
+keypoints snapped to input vertices are locked, everything else goes); collapses that the normal
+test refuses are retried with looser bounds (`relax`), so that as few unlocked vertices as possible
+remain. `qem` is the unconstrained baseline, to a face count.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pdt.errors import PdtError
+
+
+@dataclass
+class QEMResult:
+    vertices: np.ndarray  # (V', 3) float64, a subset of the input vertices
+    faces: np.ndarray  # (F', 3) int64
+    source_index: np.ndarray  # (V',) index of each output vertex in the input
+    locked: np.ndarray  # (K,) output indices of the locked input vertices, in the order given
+
+
+def _openmesh():
+    try:
+        import openmesh
+    except ImportError:  # declared as a dependency; a broken install gets a clear line
+        raise PdtError("constrained QEM needs the openmesh package: pip install openmesh") from None
+    return openmesh
+
+
+def _check(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int32)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise PdtError(f"QEM needs (V, 3) vertices, got shape {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise PdtError("QEM needs a triangle mesh with faces; got none")
+    if not np.all(np.isfinite(v)):
+        raise PdtError("QEM: vertex coordinates must be finite")
+    if f.min() < 0 or f.max() >= len(v):
+        raise PdtError("QEM: face indices out of range")
+    return v, f
+
+
+def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, deviation):
+    """One decimation on a fresh OpenMesh mesh (a second decimater on the same mesh crashes OpenMesh)."""
+    mesh = om.TriMesh(vertices, faces)
+    mesh.set_vertex_property_array("src", np.arange(mesh.n_vertices(), dtype=np.float64))
+    mesh.request_face_normals()
+    mesh.update_face_normals()
+    for i in locked_idx:
+        mesh.set_locked(mesh.vertex_handle(int(i)), True)
+    dec = om.TriMeshDecimater(mesh)
+    hq = om.TriMeshModQuadricHandle()
+    dec.add(hq)
+    dec.module(hq).unset_max_err()
+    hn = om.TriMeshModNormalFlippingHandle()
+    dec.add(hn)
+    dec.module(hn).set_max_normal_deviation(float(deviation))
+    dec.initialize()
+    if target_faces is not None:
+        dec.decimate_to_faces(0, int(target_faces))
+    else:
+        dec.decimate_to(int(target_vertices))
+    mesh.garbage_collection()  # renumbers (not order-preserving): the "src" property keeps the input index
+    src = np.asarray(mesh.vertex_property_array("src")).reshape(-1).round().astype(np.int64)
+    out_v = np.asarray(mesh.points(), dtype=np.float64)
+    out_f = np.asarray(mesh.face_vertex_indices(), dtype=np.int64).reshape(-1, 3)
+    return out_v, out_f, src
+
+
+def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal_deviations):
+    om = _openmesh()
+    v, f = vertices, faces
+    src = np.arange(len(v), dtype=np.int64)
+    is_locked = np.zeros(len(v), dtype=bool)
+    is_locked[np.asarray(locked_idx, dtype=np.int64)] = True
+    for deviation in normal_deviations:
+        v, f, keep = _one_pass(om, v, f.astype(np.int32), np.flatnonzero(is_locked), target_vertices,
+                               target_faces, deviation)
+        src, is_locked = src[keep], is_locked[keep]
+        done = len(f) <= target_faces if target_faces is not None else len(v) <= target_vertices
+        if done:
+            break
+    return v, f, src
+
+
+def constrained_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
+                    max_normal_deviation: float = 60.0, relax: tuple[float, ...] = (90.0, 150.0)) -> QEMResult:
+    """Decimate keeping the `locked` (K,) input vertex indices; stop when only locked vertices are left
+    (or at `target_faces`). vertices (V, 3), faces (F, 3)."""
+    v, f = _check(vertices, faces)
+    locked = np.unique(np.asarray(locked, dtype=np.int64))
+    if len(locked) and (locked.min() < 0 or locked.max() >= len(v)):
+        raise PdtError("QEM: locked vertex index out of range")
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    target_v = int(np.count_nonzero(used[locked])) if len(locked) else 3
+    out_v, out_f, src = _decimate(v, f, locked, target_v, target_faces, (max_normal_deviation, *relax))
+    where = {int(s): k for k, s in enumerate(src)}
+    missing = [int(i) for i in locked if used[i] and int(i) not in where]
+    if missing:  # cannot happen with OpenMesh's locks; a loud failure if it ever does
+        raise PdtError(f"QEM removed {len(missing)} locked vertices")
+    order = np.asarray(locked if locked.ndim else [], dtype=np.int64)
+    return QEMResult(out_v, out_f, src, np.array([where[int(i)] for i in order if used[i]], dtype=np.int64))
+
+
+def qem(vertices: np.ndarray, faces: np.ndarray, target_faces: int, max_normal_deviation: float = 60.0) -> QEMResult:
+    """Unconstrained QEM to at most `target_faces` faces (the plain-QEM baseline)."""
+    v, f = _check(vertices, faces)
+    out_v, out_f, src = _decimate(v, f, [], 3, max(int(target_faces), 1), (max_normal_deviation,))
+    return QEMResult(out_v, out_f, src, np.zeros(0, dtype=np.int64))

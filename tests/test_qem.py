@@ -1,0 +1,93 @@
+"""Constrained QEM: locked vertices survive exactly, outputs stay manifold, on real and synthetic meshes."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from pdt.errors import PdtError
+from pdt.geometry.io import load_mesh
+from pdt.geometry.qem import constrained_qem, qem
+
+LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+
+
+def _edges_manifold(faces):
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return counts.max() <= 2
+
+
+def _watertight_shipped(n=4):
+    if not LOWPOLY.is_dir():
+        pytest.skip(f"shipped data not found at {LOWPOLY}")
+    import csv
+
+    rows = [r for r in csv.DictReader(open(LOWPOLY / "manifest.csv")) if r["watertight"] == "1"
+            and r["components"] == "1" and 30 <= int(r["vertex_count"]) <= 400]
+    return [LOWPOLY / r["file"] for r in rows[:n]]
+
+
+@pytest.mark.parametrize("index", range(4))
+def test_real_mesh_keeps_artist_vertices(index):
+    path = _watertight_shipped()[index]
+    m = load_mesh(path, require_faces=True)
+    tm = trimesh.Trimesh(m.vertices, m.faces)  # merges duplicate positions (UV seams)
+    k = len(tm.vertices)
+    dense = tm.subdivide().subdivide()  # the original vertices keep indices 0..k-1
+    assert np.allclose(dense.vertices[:k], tm.vertices)
+    assert dense.is_watertight
+    r = constrained_qem(dense.vertices, dense.faces, np.arange(k))
+    # all unlocked vertices go but for the rare one whose every collapse would break topology or flip a face
+    assert k <= len(r.vertices) <= k + max(1, k // 50), (len(r.vertices), k)
+    assert np.array_equal(r.vertices[r.locked], np.asarray(tm.vertices)), "locked vertices exactly kept"
+    assert np.array_equal(r.vertices, np.asarray(dense.vertices)[r.source_index]), "outputs are input vertices"
+    out = trimesh.Trimesh(r.vertices, r.faces, process=False)
+    assert _edges_manifold(r.faces) and out.is_watertight, "manifold and closed like the input"
+
+
+def test_noisy_sphere_random_locks_and_plain_qem():
+    ico = trimesh.creation.icosphere(4)
+    v = np.asarray(ico.vertices) * (1 + 0.02 * np.random.default_rng(0).standard_normal((len(ico.vertices), 1)))
+    f = np.asarray(ico.faces)
+    locked = np.random.default_rng(1).choice(len(v), 60, replace=False)
+    r = constrained_qem(v, f, locked)
+    assert len(r.vertices) == 60 and np.array_equal(r.vertices[r.locked], v[np.sort(locked)])
+    assert trimesh.Trimesh(r.vertices, r.faces, process=False).is_watertight
+    plain = qem(v, f, target_faces=len(r.faces))
+    assert len(plain.faces) <= len(r.faces) and trimesh.Trimesh(plain.vertices, plain.faces, process=False).is_watertight
+    # plain QEM is free to drop the locked set: it keeps far fewer of them
+    assert np.isin(locked, plain.source_index).sum() < 60
+
+
+def test_target_face_count():
+    ico = trimesh.creation.icosphere(4)
+    r = constrained_qem(ico.vertices, ico.faces, np.arange(10), target_faces=1000)
+    assert len(r.faces) <= 1000 and len(r.faces) > 900
+    assert np.isin(np.arange(10), r.source_index).all()
+
+
+def test_open_mesh_and_components():
+    grid = trimesh.creation.box().subdivide().subdivide()
+    keep = grid.face_normals[:, 2] < 0.9  # remove the top: an open box
+    open_box = trimesh.Trimesh(grid.vertices, grid.faces[keep])
+    open_box.remove_unreferenced_vertices()
+    second = open_box.copy()
+    second.apply_translation((3, 0, 0))
+    both = trimesh.util.concatenate([open_box, second])
+    corners = np.flatnonzero(np.all(np.isclose(np.abs(both.vertices - [[0, 0, 0]]), 0.5) |
+                                    np.isclose(np.abs(both.vertices - [[3, 0, 0]]), 0.5), axis=1))
+    r = constrained_qem(both.vertices, both.faces, corners)
+    out = trimesh.Trimesh(r.vertices, r.faces, process=False)
+    assert len(out.split(only_watertight=False)) == 2, "components kept"
+    assert not out.is_watertight, "the openings stay open"
+    assert np.isin(corners, r.source_index).all() and _edges_manifold(r.faces)
+
+
+def test_bad_input():
+    with pytest.raises(PdtError, match="faces"):
+        constrained_qem(np.zeros((3, 3)), np.zeros((0, 3), dtype=int), [])
+    with pytest.raises(PdtError, match="finite"):
+        constrained_qem(np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]), np.array([[0, 1, 2]]), [])
+    with pytest.raises(PdtError, match="out of range"):
+        constrained_qem(np.eye(3), np.array([[0, 1, 2]]), [5])
