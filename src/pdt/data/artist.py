@@ -143,7 +143,7 @@ def count_components(faces: np.ndarray) -> int:
     if n == 0:
         return 0
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, edge_id, counts = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
+    _, edge_id, counts = np.unique(edges[:, 0] * (int(faces.max()) + 1) + edges[:, 1], return_inverse=True, return_counts=True)
     edge_id = edge_id.reshape(-1)
     face_id = np.repeat(np.arange(n), 3)
     shared = counts[edge_id] == 2  # manifold edges only, as trimesh's face_adjacency

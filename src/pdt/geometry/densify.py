@@ -97,7 +97,8 @@ def _subdivide(v: np.ndarray, f: np.ndarray, max_edge: float) -> tuple[np.ndarra
     """Split edges longer than max_edge at their midpoints until none is (red-green refinement)."""
     for _ in range(64):
         edges = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-        uniq, inv = np.unique(edges, axis=0, return_inverse=True)
+        keys, inv = np.unique(edges[:, 0] * len(v) + edges[:, 1], return_inverse=True)
+        uniq = np.stack([keys // len(v), keys % len(v)], axis=1)
         inv = inv.reshape(-1, 3)  # face k's edges (a,b), (b,c), (c,a)
         long = np.linalg.norm(v[uniq[:, 0]] - v[uniq[:, 1]], axis=1) > max_edge
         if not long.any():
