@@ -9,8 +9,6 @@ import pytest
 import torch
 
 from pdt import api
-from pdt.config import load_config
-from pdt.data.procedural import procedural_shapes
 from pdt.evaluation import keypoint_recovery
 from pdt.geometry.io import Mesh
 from pdt.models.denoiser import Denoiser
@@ -19,10 +17,9 @@ MIN_CLUSTER = 5  # drop clumps of fewer than 5 of the 256 points (2%)
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    cfg = load_config("tiny", ["train.max_minutes=2"])
-    path = api.train(cfg, tmp_path_factory.mktemp("learn"), progress=False)
-    return api.load(path), procedural_shapes(cfg.data.num_shapes, cfg.data.seed)
+def trained(trained_tiny):
+    _, model, shapes = trained_tiny
+    return model, shapes
 
 
 def recovery(model, shape, sga, seed):

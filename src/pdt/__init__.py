@@ -1,9 +1,9 @@
 """pdt: Point Distribution Transformation with diffusion models.
 
-Public API: `pdt.train`, `pdt.load`, `pdt.sample` (see `pdt.api`). Imported lazily, so that
+Public API: `pdt.train`, `pdt.load`, `pdt.sample`, `pdt.remesh` (see `pdt.api`). Imported lazily, so that
 `import pdt.geometry` does not pull in torch.
 """
-__all__ = ["train", "load", "sample"]
+__all__ = ["train", "load", "sample", "remesh"]
 __version__ = "0.1.0"
 
 

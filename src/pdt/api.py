@@ -24,6 +24,14 @@ from pdt.models.denoiser import Denoiser
 from pdt.training import Trainer, build_diffusion
 
 
+def remesh(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
+    """Remesh a dense mesh (see `pdt.apps.remesh.remesh`); `model` None needs keypoints=..."""
+    from pdt.apps.remesh import remesh as _remesh
+
+    mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
+    return _remesh(mesh, model=model, **kwargs)
+
+
 def train(config: Config | str, out_dir: str | Path, *, overrides: list[str] | None = None, resume: bool = False,
           device: str = "cpu", progress: bool = True) -> Path:
     """Train a model; returns the path of the final checkpoint (out_dir/checkpoint.safetensors)."""

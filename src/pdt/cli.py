@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pdt.errors import PdtError
+
 
 def _train(a: argparse.Namespace) -> int:
     from pdt import api
@@ -96,6 +98,34 @@ def _demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def _remesh(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.apps.remesh import remesh
+    from pdt.geometry.io import load_mesh, load_points_ply, save_mesh, save_points_ply
+
+    out = Path(a.out)
+    if out.suffix.lower() not in (".obj", ".ply", ".glb"):
+        raise PdtError(f"-o {out}: the output must end in .obj, .ply or .glb")
+    mesh = load_mesh(a.input)
+    keypoints = None
+    if a.keypoints:
+        keypoints = load_mesh(a.keypoints).vertices if not a.keypoints.endswith(".ply") else load_points_ply(a.keypoints)[0]
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint and keypoints is None else None
+    res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
+                 seed=a.seed, target_faces=a.target_faces, progress=not a.quiet)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    kp_path = out.with_suffix(".keypoints.ply")
+    save_points_ply(kp_path, res.keypoints)
+    if res.mesh is None:
+        raise PdtError(f"{a.input} is a point cloud: remeshing needs faces; wrote the predicted keypoints to {kp_path}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_mesh(out, res.mesh)
+    print(f"{len(mesh.vertices)} vertices -> {len(res.keypoints)} keypoints -> {len(res.mesh.vertices)} vertices, "
+          f"{len(res.mesh.faces)} faces; wrote {out} and {kp_path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pdt.config import preset_names
 
@@ -133,6 +163,22 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(fn=_sample)
 
+    r = sub.add_parser("remesh", help="dense mesh -> artist-like low-poly mesh", description=(
+        "Predict keypoints with PDT (or take them from --keypoints), snap them to input vertices, lock them and "
+        "collapse every other vertex with QEM. Writes OUT (.obj, .ply or .glb) and OUT's .keypoints.ply."))
+    r.add_argument("input")
+    r.add_argument("-o", "--out", required=True)
+    r.add_argument("--checkpoint", default=None, help="a remeshing checkpoint (e.g. from pdt train)")
+    r.add_argument("--keypoints", default=None, help="use these keypoints (PLY or any point file) instead of PDT")
+    r.add_argument("--steps", type=int, default=None)
+    r.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
+    r.add_argument("--points", type=int, default=8192, help="reference points N (paper: 8192)")
+    r.add_argument("--target-faces", type=int, default=None, help="stop at this face count")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(fn=_remesh)
+
     d = sub.add_parser("demo", help="train a tiny model briefly and transform a shape", description=(
         "The built-in default job: train the tiny preset on procedural polyhedra for MINUTES, then transform "
         "one of them into its keypoints."))
@@ -145,7 +191,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from pdt.errors import PdtError
 
     args = build_parser().parse_args(argv)
     try:

@@ -18,7 +18,8 @@ Inputs. `find_meshes` takes
     (.obj .ply .off .stl .glb .gltf, any case), skipping hidden files and folders;
   * a text file listing mesh paths, one a line (absolute, or relative to the list file's
     folder; blank lines and lines starting with '#' are ignored; listed files that do not exist
-    are kept, and `preprocess` then rejects them as "file not found");
+    are kept, and `preprocess` then rejects them as "file not found"; entries are normalised
+    with os.path.normpath, so "a/../b.glb" and "b.glb" are one file);
   * a local Objaverse download: its `glbs/<shard>/<uid>.glb` files are found by the recursive
     search of the download folder (or of its `glbs/` folder); `shape_name` names each such
     shape by its uid alone, so names and splits do not depend on the shard folder;
@@ -34,7 +35,6 @@ from __future__ import annotations
 import concurrent.futures
 import hashlib
 import json
-import multiprocessing
 import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -228,7 +228,7 @@ def find_meshes(root_or_list: str | os.PathLike | Sequence[str | os.PathLike]) -
         line = line.strip()
         if line and not line.startswith("#"):
             p = Path(line)
-            out.append(p if p.is_absolute() else src.parent / p)
+            out.append(Path(os.path.normpath(p if p.is_absolute() else src.parent / p)))
     return sorted(set(out))
 
 
@@ -373,8 +373,9 @@ def _run(items: list[tuple[str, str]], options: dict, workers: int, progress: bo
                 out.append(_process_one(p, name, options))
                 bar.update(1)
             return out
-        ctx = multiprocessing.get_context("spawn")  # no fork of a parent that may hold torch threads
-        with concurrent.futures.ProcessPoolExecutor(max_workers=int(workers), mp_context=ctx) as pool:
+        # the platform's default start method (fork on Linux: works from scripts without a
+        # `__main__` guard; workers run no torch code, so forking a torch-holding parent is safe)
+        with concurrent.futures.ProcessPoolExecutor(max_workers=int(workers)) as pool:
             futures = [pool.submit(_process_one, p, name, options) for p, name in items]
             for fut in concurrent.futures.as_completed(futures):
                 bar.update(1)

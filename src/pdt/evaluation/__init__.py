@@ -1,3 +1,3 @@
-from pdt.evaluation.metrics import keypoint_recovery
+from pdt.evaluation.metrics import CONVENTIONS, chamfer, keypoint_recovery, mmd_cov_1nna
 
-__all__ = ["keypoint_recovery"]
+__all__ = ["CONVENTIONS", "chamfer", "keypoint_recovery", "mmd_cov_1nna"]

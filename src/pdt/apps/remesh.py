@@ -1,0 +1,62 @@
+"""Remeshing (paper 5.1): dense mesh -> PDT keypoints -> snapped, locked vertices -> constrained QEM.
+
+The predicted keypoints are snapped to their nearest input vertices (deduplicated); those vertices
+are locked and QEM collapses every other vertex, so the output's vertices are a subset of the
+input's and its faces follow the input surface. Everything is in the input's own coordinates.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pdt.errors import PdtError
+from pdt.geometry.io import Mesh
+from pdt.geometry.qem import constrained_qem
+
+
+@dataclass
+class RemeshResult:
+    mesh: Mesh | None  # the low-poly mesh (None for a point-cloud input)
+    keypoints: np.ndarray  # (K, 3) predicted (or given) keypoints, input coordinates
+    locked: np.ndarray  # (L,) input vertex indices the keypoints snapped to (deduplicated)
+    notes: list[str] = field(default_factory=list)
+
+
+def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(K, 3) points -> sorted unique indices of their nearest vertices among (V, 3)."""
+    if len(keypoints) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _, idx = cKDTree(vertices).query(keypoints)
+    return np.unique(idx).astype(np.int64)
+
+
+def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int = 8192,
+           steps: int | None = None, threshold: float | None = None, seed: int = 0,
+           target_faces: int | None = None, progress: bool = False) -> RemeshResult:
+    """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3)."""
+    if keypoints is None:
+        if model is None:
+            raise PdtError("remeshing needs a checkpoint (--checkpoint) or keypoints (--keypoints)")
+        from pdt.api import sample
+
+        res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", threshold=threshold,
+                     seed=seed, progress=progress)
+        keypoints, notes = res.structure, list(res.notes)
+    else:
+        keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
+        notes = []
+        if not np.all(np.isfinite(keypoints)):
+            raise PdtError("keypoints must be finite")
+    if mesh.faces is None or len(mesh.faces) == 0:
+        return RemeshResult(None, keypoints, np.zeros(0, dtype=np.int64),
+                            notes + ["the input is a point cloud: remeshing needs faces; only keypoints were predicted"])
+    if len(keypoints) < 3:
+        raise PdtError(f"only {len(keypoints)} keypoints: a mesh needs at least 3 (is the checkpoint trained?)")
+    locked = snap_to_vertices(keypoints, mesh.vertices)
+    q = constrained_qem(mesh.vertices, mesh.faces, locked, target_faces=target_faces)
+    extra = len(q.vertices) - len(q.locked)
+    if extra:
+        notes.append(f"{extra} unlocked vertices could not be collapsed without a fold-over or a topology change")
+    return RemeshResult(Mesh(q.vertices, q.faces), keypoints, locked, notes)

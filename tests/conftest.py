@@ -1,0 +1,14 @@
+"""Shared fixtures: one tiny model trained once per test session (at most two minutes)."""
+import pytest
+
+from pdt import api
+from pdt.config import load_config
+from pdt.data.procedural import procedural_shapes
+
+
+@pytest.fixture(scope="session")
+def trained_tiny(tmp_path_factory):
+    """(checkpoint path, loaded model, its training shapes): the tiny preset, <= 2 minutes of training."""
+    cfg = load_config("tiny", ["train.max_minutes=2"])
+    path = api.train(cfg, tmp_path_factory.mktemp("tiny"), progress=False)
+    return path, api.load(path), procedural_shapes(cfg.data.num_shapes, cfg.data.seed)

@@ -1,0 +1,89 @@
+"""Remeshing end to end through the CLI on a shipped artist mesh made dense."""
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from pdt.apps.remesh import remesh, snap_to_vertices
+from pdt.geometry.io import Mesh, load_mesh, load_points_ply
+
+SRC = Path(__file__).parents[1] / "src"
+LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+
+
+def pdt(*args):
+    env = dict(os.environ, PYTHONPATH=str(SRC))
+    return subprocess.run([sys.executable, "-m", "pdt.cli", *map(str, args)], capture_output=True, text=True,
+                          env=env, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def artist_and_dense(tmp_path_factory):
+    if not LOWPOLY.is_dir():
+        pytest.skip(f"shipped data not found at {LOWPOLY}")
+    rows = [r for r in csv.DictReader(open(LOWPOLY / "manifest.csv"))
+            if r["watertight"] == "1" and r["components"] == "1" and 40 <= int(r["vertex_count"]) <= 200]
+    m = load_mesh(LOWPOLY / rows[0]["file"], require_faces=True)
+    artist = trimesh.Trimesh(m.vertices, m.faces)  # welds UV-seam duplicates
+    dense = artist.subdivide().subdivide()
+    path = tmp_path_factory.mktemp("remesh") / "dense.obj"
+    dense.export(path)
+    return artist, load_mesh(path), path
+
+
+def _subset(out_vertices, in_vertices, tol):
+    d, _ = cKDTree(in_vertices).query(out_vertices)
+    return d.max() <= tol
+
+
+def test_cli_remesh_with_trained_model(trained_tiny, artist_and_dense, tmp_path):
+    ckpt, _, _ = trained_tiny
+    artist, dense, path = artist_and_dense
+    out = tmp_path / "low.obj"
+    r = pdt("remesh", path, "--checkpoint", ckpt, "-o", out, "--points", "1024", "--steps", "100", "--quiet")
+    assert r.returncode == 0, r.stderr
+    low = load_mesh(out, require_faces=True)
+    tol = 1e-6 * np.ptp(dense.vertices, axis=0).max()
+    assert len(low.faces) > 0 and len(low.vertices) < len(dense.vertices)
+    assert _subset(low.vertices, dense.vertices, tol), "output vertices are input vertices"
+    tm = trimesh.Trimesh(low.vertices, low.faces, process=False)
+    assert tm.is_watertight, "a closed input gives a closed output"
+    kp, _ = load_points_ply(tmp_path / "low.keypoints.ply")
+    assert len(kp) >= 3
+
+
+def test_remesh_from_artist_keypoints_recovers_the_artist_mesh(artist_and_dense):
+    artist, dense, _ = artist_and_dense
+    res = remesh(dense, keypoints=np.asarray(artist.vertices))
+    assert len(res.locked) == len(artist.vertices)
+    assert len(res.mesh.vertices) <= len(artist.vertices) + max(1, len(artist.vertices) // 50)
+    assert _subset(np.asarray(artist.vertices), res.mesh.vertices, 1e-6 * artist.scale)
+    out = trimesh.Trimesh(res.mesh.vertices, res.mesh.faces, process=False)
+    assert out.is_watertight and abs(out.volume - artist.volume) < 0.02 * abs(artist.volume)
+
+
+def test_snap_deduplicates():
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    assert snap_to_vertices(np.array([[0.1, 0, 0], [-0.1, 0, 0], [0.9, 0, 0]]), v).tolist() == [0, 1]
+
+
+def test_cli_point_cloud_and_bad_output(trained_tiny, tmp_path):
+    ckpt, _, _ = trained_tiny
+    cloud = tmp_path / "cloud.xyz"
+    np.savetxt(cloud, np.random.default_rng(0).uniform(-1, 1, (500, 3)))
+    r = pdt("remesh", cloud, "--checkpoint", ckpt, "-o", tmp_path / "o.obj", "--points", "256", "--steps", "20",
+            "--quiet")
+    assert r.returncode == 1 and "remeshing needs faces" in r.stderr and "Traceback" not in r.stderr
+    assert (tmp_path / "o.keypoints.ply").exists() and not (tmp_path / "o.obj").exists()
+    r = pdt("remesh", cloud, "-o", tmp_path / "o.txt")
+    assert r.returncode == 1 and ".obj, .ply or .glb" in r.stderr
+    m = tmp_path / "m.obj"
+    trimesh.creation.box().export(m)
+    r = pdt("remesh", m, "-o", tmp_path / "x.obj")
+    assert r.returncode == 1 and "needs a checkpoint" in r.stderr
