@@ -9,15 +9,14 @@ sampled on a regular grid over the bounding box padded by two cells, with `resol
 along its longest side, and the 0.5 level set is extracted by marching cubes
 (`igl.marching_cubes`). The grid origin is shifted by irrational-looking fractions of a cell so
 that grid points do not fall onto axis-aligned artist faces, and so that output vertices (which
-lie on grid edges) coincide with artist vertices only by chance. To save time the winding number
-is evaluated exactly only in blocks of 4^3 cells that the surface passes through (found from
-surface samples) or whose corner values straddle 0.5; every other block lies on one side of the
-level set and takes its mean corner value (band=False evaluates the whole grid). The output is closed and lies
+lie on grid edges) coincide with artist vertices only by chance. The output is closed and lies
 within about one cell of the input's surface; sharp features are rounded at that scale. Open
 meshes work when their holes are small compared with the shape (the winding number closes
 them); a bare sheet (a single open surface with no volume) has no inside and yields little or
 nothing: `shell` > 0 then thickens the surface into a slab of half-width `shell` cells (the
 input's unsigned distance), so sheets and thin parts survive at the cost of offsetting them.
+Cost: about (resolution + 5)^3 winding-number queries, dominated by those near the surface; at
+128 on a busy 2-core machine 0.5-2 s for a few hundred faces, 6-20 s for 3k-15k faces.
 
 method="subdivide" (for tests only). Every edge longer than extent / resolution is split at its
 midpoint (red-green refinement: faces with 1, 2 or 3 split edges become 2, 3 or 4 triangles, so
@@ -42,15 +41,12 @@ def densify(
     resolution: int = 128,
     method: str = "winding",
     shell: float = 0.0,
-    band: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A dense remake of the mesh vertices (V, 3), faces (F, 3), in the input's coordinates.
 
     resolution: grid cells (winding) or edges (subdivide) along the longest bounding-box side.
     shell: winding only; half-width, in cells, of a slab around the surface added to the
-    inside (0: none; see the module docstring). band: winding only; evaluate the field exactly
-    only near the surface and where a coarse grid sees it cross 0.5 (several times faster;
-    False evaluates every grid point). Returns vertices (V', 3) float64 and faces
+    inside (0: none; see the module docstring). Returns vertices (V', 3) float64 and faces
     (F', 3) int64 of a valid triangle mesh: no unused vertices, no faces with a repeated index.
     Raises PdtError for bad input or when the result is empty.
     """
@@ -68,7 +64,7 @@ def densify(
     if not extent > 0:
         raise PdtError("densify: the mesh has zero extent")
     if method == "winding":
-        out_v, out_f = _winding(v, f, int(resolution), extent, float(shell), band)
+        out_v, out_f = _winding(v, f, int(resolution), extent, float(shell))
     elif method == "subdivide":
         out_v, out_f = _subdivide(v, f, extent / int(resolution))
     else:
@@ -79,73 +75,22 @@ def densify(
     return out_v, out_f
 
 
-def _winding(v: np.ndarray, f: np.ndarray, resolution: int, extent: float, shell: float, band: bool) -> tuple[np.ndarray, np.ndarray]:
+def _winding(v: np.ndarray, f: np.ndarray, resolution: int, extent: float, shell: float) -> tuple[np.ndarray, np.ndarray]:
     """Marching cubes of the winding number (optionally max-ed with a shell) at 0.5."""
     h = extent / resolution
     lo = v.min(axis=0) - (2.0 + _GRID_SHIFT) * h
     counts = np.ceil((v.max(axis=0) + 2.0 * h - lo) / h).astype(np.int64) + 1  # grid points per axis
-    counts = counts + (-(counts - 1)) % _STEP  # whole coarse cells
     nx, ny, nz = (int(c) for c in counts)
-    axes = [lo[i] + h * np.arange(counts[i]) for i in range(3)]
-
-    def points(ix, iy, iz):  # grid points at index arrays (M,) -> (M, 3)
-        return np.ascontiguousarray(np.stack([axes[0][ix], axes[1][iy], axes[2][iz]], axis=1))
-
-    def evaluate(ix, iy, iz):
-        q = points(ix, iy, iz)
-        w = igl.fast_winding_number(v, f, q)
-        if shell > 0:
-            sq, _, _ = igl.point_mesh_squared_distance(q, v, f)
-            w = np.maximum(w, np.clip(0.5 + (shell * h - np.sqrt(sq)) / h, 0.0, 1.0))
-        return w
-
-    gz, gy, gx = np.meshgrid(*(np.arange(n) for n in (nz, ny, nx)), indexing="ij")  # (nz, ny, nx)
-    if band:
-        field = _banded(v, f, h, lo, (nz, ny, nx), gx, gy, gz, evaluate, shell)
-    else:
-        field = evaluate(gx.ravel(), gy.ravel(), gz.ravel()).reshape(nz, ny, nx)
-    grid = points(gx.ravel(), gy.ravel(), gz.ravel())  # igl's order: S[x + y * nx + z * nx * ny]
-    field = np.ascontiguousarray(field.ravel(), dtype=np.float64)
+    xs, ys, zs = (lo[i] + h * np.arange(counts[i]) for i in range(3))
+    gz, gy, gx = np.meshgrid(zs, ys, xs, indexing="ij")  # igl's order: S[x + y * nx + z * nx * ny]
+    grid = np.ascontiguousarray(np.stack([gx.ravel(), gy.ravel(), gz.ravel()], axis=1))
+    field = igl.fast_winding_number(v, f, grid)
+    if shell > 0:
+        sq, _, _ = igl.point_mesh_squared_distance(grid, v, f)
+        field = np.maximum(field, np.clip(0.5 + (shell * h - np.sqrt(sq)) / h, 0.0, 1.0))
+    field = np.ascontiguousarray(field, dtype=np.float64)
     out_v, out_f, _ = igl.marching_cubes(field, grid, nx, ny, nz, 0.5)
     return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64).reshape(-1, 3)
-
-
-_STEP = 4  # fine cells per coarse cell
-
-
-def _banded(v, f, h, lo, shape, gx, gy, gz, evaluate, shell) -> np.ndarray:
-    """The field on the fine grid `shape` (nz, ny, nx), evaluated exactly only in coarse cells
-    (of _STEP fine cells) near the surface or whose corner values straddle 0.5; elsewhere the
-    field is on one side of 0.5 and takes its coarse cell's mean corner value."""
-    from scipy.ndimage import binary_dilation
-
-    c = _STEP
-    coarse = evaluate(gx[::c, ::c, ::c].ravel(), gy[::c, ::c, ::c].ravel(), gz[::c, ::c, ::c].ravel())
-    coarse = coarse.reshape(gx[::c, ::c, ::c].shape)  # (cz+1, cy+1, cx+1) corners
-    corners = [coarse[a:coarse.shape[0] - 1 + a, b:coarse.shape[1] - 1 + b, d:coarse.shape[2] - 1 + d]
-               for a in (0, 1) for b in (0, 1) for d in (0, 1)]
-    lo_c, hi_c = np.minimum.reduce(corners), np.maximum.reduce(corners)
-    active = (lo_c <= 0.5) & (hi_c >= 0.5)
-    # cells the surface passes through: samples no farther than 2h apart, then dilation
-    sv, _ = _subdivide(v, f, 0.5 * c * h)
-    cell = np.floor((sv - lo) / (c * h)).astype(np.int64)[:, ::-1]  # (z, y, x)
-    cell = np.clip(cell, 0, np.array(active.shape) - 1)
-    near = np.zeros(active.shape, dtype=bool)
-    near[cell[:, 0], cell[:, 1], cell[:, 2]] = True
-    near = binary_dilation(near, np.ones((3, 3, 3), dtype=bool), iterations=1 + int(np.ceil((shell + 2.0) / c)))
-    active |= near
-    mean = np.mean(corners, axis=0)
-    # every fine point belongs to the cells k0 = i // c and k1 = (i - 1) // c along each axis
-    k = [(np.clip(np.arange(n) // c, 0, m - 1), np.clip((np.arange(n) - 1) // c, 0, m - 1))
-         for n, m in zip(shape, active.shape)]
-    fine_active = np.zeros(shape, dtype=bool)
-    for kz in k[0]:
-        for ky in k[1]:
-            for kx in k[2]:
-                fine_active |= active[np.ix_(kz, ky, kx)]
-    field = mean[np.ix_(k[0][0], k[1][0], k[2][0])].copy()
-    field[fine_active] = evaluate(gx[fine_active], gy[fine_active], gz[fine_active])
-    return field
 
 
 def _subdivide(v: np.ndarray, f: np.ndarray, max_edge: float) -> tuple[np.ndarray, np.ndarray]:
