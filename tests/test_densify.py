@@ -97,3 +97,15 @@ def test_bad_input():
         densify(np.zeros((3, 3)), np.array([[0, 1, 2]]))
     with pytest.raises(PdtError, match="out of range"):
         densify(cube.vertices, cube.faces + 100)
+
+
+def test_winding_output_faces_outward():
+    import trimesh as _tm
+
+    box = _tm.creation.box()
+    v, f = densify(np.asarray(box.vertices), np.asarray(box.faces), resolution=24)
+    out = _tm.Trimesh(v, f, process=False)
+    assert out.is_watertight and out.volume > 0.9, out.volume
+    # densifying a densified mesh works (the voxel-remesh baseline does this)
+    v2, f2 = densify(v, f, resolution=16)
+    assert _tm.Trimesh(v2, f2, process=False).volume > 0.8

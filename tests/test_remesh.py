@@ -87,3 +87,24 @@ def test_cli_point_cloud_and_bad_output(trained_tiny, tmp_path):
     trimesh.creation.box().export(m)
     r = pdt("remesh", m, "-o", tmp_path / "x.obj")
     assert r.returncode == 1 and "needs a checkpoint" in r.stderr
+
+
+def test_cli_evaluate_remesh(trained_tiny, tmp_path):
+    if not LOWPOLY.is_dir():
+        pytest.skip(f"shipped data not found at {LOWPOLY}")
+    ckpt, _, _ = trained_tiny
+    report = tmp_path / "rep" / "table.md"
+    r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--checkpoint",
+            ckpt, "--resolution", "32", "--points", "512", "--steps", "20", "-o", report, "--quiet")
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    assert "| method | CD | MMD | COV | 1-NNA | V | F | artist_recall | artist_precision |" in text
+    assert all(f"| {m} |" in text for m in ("pdt", "qem", "voxel", "artist")) and "Conventions:" in text
+    rows = list(csv.DictReader(open(report.with_suffix(".csv"))))
+    assert len(rows) == 8 and {r["method"] for r in rows} == {"pdt", "qem", "voxel", "artist"}
+    artist = [r for r in rows if r["method"] == "artist"]
+    assert all(float(r["artist_recall"]) == 1.0 and float(r["artist_precision"]) == 1.0 for r in artist)
+    ours = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "pdt"}
+    qem_f = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "qem"}
+    assert all(qem_f[s] <= ours[s] for s in ours), "baselines get PDT's face count"
+    assert all(np.isfinite(float(r["CD"])) for r in rows)

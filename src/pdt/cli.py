@@ -126,6 +126,26 @@ def _remesh(a: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.data.artist import find_meshes
+    from pdt.evaluation.remesh_eval import EvalOptions, evaluate
+
+    paths = find_meshes(a.data)[: a.limit or None]
+    if not paths:
+        raise PdtError(f"--data {a.data}: no meshes found")
+    methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "voxel", "artist"])
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
+    o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed)
+    report = Path(a.out)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
+                     progress=not a.quiet)
+    print(report.read_text())
+    print(f"wrote {report} and {report.with_suffix('.csv')} ({len(paths)} shapes, methods {', '.join(means)})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pdt.config import preset_names
 
@@ -178,6 +198,25 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(fn=_remesh)
+
+    e = sub.add_parser("evaluate", help="evaluate against baselines", description="Evaluate a task against baselines.")
+    esub = e.add_subparsers(dest="task", required=True)
+    er = esub.add_parser("remesh", help="remeshing, paper Table 1", description=(
+        "Densify each artist mesh in --data, remesh it with PDT (given --checkpoint) and the baselines, and write "
+        "a Table-1-like markdown report with a per-shape CSV beside it."))
+    er.add_argument("--data", required=True, help="folder of artist meshes, a list file, or one mesh")
+    er.add_argument("--checkpoint", default=None)
+    er.add_argument("--baseline", action="append", choices=["qem", "voxel", "artist"],
+                    help="baselines to run (repeatable; default: all)")
+    er.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
+    er.add_argument("--limit", type=int, default=0, help="evaluate only the first K meshes")
+    er.add_argument("--resolution", type=int, default=128, help="densify resolution of the inputs")
+    er.add_argument("--points", type=int, default=8192)
+    er.add_argument("--steps", type=int, default=None)
+    er.add_argument("--seed", type=int, default=0)
+    er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    er.add_argument("--quiet", action="store_true")
+    er.set_defaults(fn=_evaluate)
 
     d = sub.add_parser("demo", help="train a tiny model briefly and transform a shape", description=(
         "The built-in default job: train the tiny preset on procedural polyhedra for MINUTES, then transform "

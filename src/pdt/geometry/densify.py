@@ -90,7 +90,8 @@ def _winding(v: np.ndarray, f: np.ndarray, resolution: int, extent: float, shell
         field = np.maximum(field, np.clip(0.5 + (shell * h - np.sqrt(sq)) / h, 0.0, 1.0))
     field = np.ascontiguousarray(field, dtype=np.float64)
     out_v, out_f, _ = igl.marching_cubes(field, grid, nx, ny, nz, 0.5)
-    return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64).reshape(-1, 3)
+    # igl orients the triangles toward increasing field, i.e. inward here: flip them to face outward
+    return np.asarray(out_v, dtype=np.float64), np.asarray(out_f, dtype=np.int64).reshape(-1, 3)[:, ::-1].copy()
 
 
 def _subdivide(v: np.ndarray, f: np.ndarray, max_edge: float) -> tuple[np.ndarray, np.ndarray]:

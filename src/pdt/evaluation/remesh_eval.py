@@ -1,0 +1,128 @@
+"""Remeshing evaluation (paper Table 1): PDT and baselines through one harness.
+
+Per artist mesh: the mesh is normalised to the unit box and densified (winding number + marching
+cubes), so that no method can read the artist's vertices off its input. Every method remeshes the
+dense input; outputs are compared with the input on 8192-point samples (CD, MMD, COV, 1-NNA), by
+#V / #F, and with the artist mesh by the share of artist vertices recovered within `tolerance`
+and the share of output vertices within `tolerance` of an artist vertex.
+
+Methods: `pdt` (needs a checkpoint), `qem` (plain QEM), `voxel` (voxel remesh then decimation, as
+Blender's remesh does: the dense input re-voxelised at a coarse resolution, then QEM) and `artist`
+(the artist mesh itself: the reference row). Baselines that take a size get the face count of
+PDT's output for that shape, or the artist's when PDT is not run.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pdt.errors import PdtError
+from pdt.evaluation.metrics import CONVENTIONS, chamfer, keypoint_recovery, mmd_cov_1nna
+from pdt.geometry.densify import densify
+from pdt.geometry.io import Mesh, atomic_write
+from pdt.geometry.qem import qem
+from pdt.geometry.sampling import sample_surface
+
+BASELINES = ("qem", "voxel", "artist")
+METRICS = ("CD", "MMD", "COV", "1-NNA", "V", "F", "artist_recall", "artist_precision")
+
+
+@dataclass
+class EvalOptions:
+    resolution: int = 128  # densify grid of the inputs
+    voxel_resolution: int = 40  # the voxel baseline's grid
+    samples: int = 8192  # surface samples for CD / MMD / COV / 1-NNA
+    tolerance: float = 0.02  # artist-vertex recovery tolerance (unit box)
+    num_points: int = 8192  # PDT reference points
+    steps: int | None = None  # PDT sampling steps (None: the checkpoint's)
+    seed: int = 0
+
+
+def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions, rng) -> dict[str, float]:
+    so = sample_surface(out.vertices, out.faces, o.samples, rng)[0]
+    si = sample_surface(dense.vertices, dense.faces, o.samples, rng)[0]
+    rec = keypoint_recovery(out.vertices, artist_vertices, o.tolerance)
+    m = {"CD": chamfer(so, si), **mmd_cov_1nna(so, si), "V": len(out.vertices), "F": len(out.faces),
+         "artist_recall": rec["recall"], "artist_precision": rec["precision"]}
+    return m
+
+
+def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> dict[str, dict[str, float]]:
+    """artist: a unit-box artist mesh. Returns method -> metrics."""
+    from pdt.apps.remesh import remesh
+
+    rng = np.random.default_rng(o.seed)
+    try:
+        dense = Mesh(*densify(artist.vertices, artist.faces, resolution=o.resolution))
+    except PdtError:  # an open sheet has no inside: thicken it into a thin slab (densify's `shell`)
+        dense = Mesh(*densify(artist.vertices, artist.faces, resolution=o.resolution, shell=1.0))
+    outputs: dict[str, Mesh] = {}
+    if "pdt" in methods:
+        outputs["pdt"] = remesh(dense, model=model, num_points=o.num_points, steps=o.steps, seed=o.seed).mesh
+    target = len(outputs["pdt"].faces) if "pdt" in outputs else len(artist.faces)
+    if "qem" in methods:
+        r = qem(dense.vertices, dense.faces, target_faces=target)
+        outputs["qem"] = Mesh(r.vertices, r.faces)
+    if "voxel" in methods:
+        coarse = Mesh(*densify(dense.vertices, dense.faces, resolution=o.voxel_resolution))
+        r = qem(coarse.vertices, coarse.faces, target_faces=target) if len(coarse.faces) > target else None
+        outputs["voxel"] = Mesh(r.vertices, r.faces) if r is not None else coarse
+    if "artist" in methods:
+        outputs["artist"] = artist
+    return {name: _measure(mesh, dense, artist.vertices, o, rng) for name, mesh in outputs.items()}
+
+
+def evaluate(paths: list[Path], methods: list[str], model, o: EvalOptions, report: Path, root: Path | None = None,
+             progress: bool = True) -> dict[str, dict[str, float]]:
+    """Evaluate every artist mesh in `paths`; write REPORT.md and REPORT.csv; return method -> mean metrics."""
+    from pdt.data.artist import load_artist_mesh
+
+    rows, skipped = [], {}
+    for path in tqdm(paths, desc="evaluate remesh", disable=not progress, dynamic_ncols=True):
+        try:
+            shape = load_artist_mesh(path, root=root)
+            results = evaluate_shape(Mesh(shape.vertices, shape.faces), methods, model, o)
+        except PdtError as e:  # one bad file must not end the run: it is listed in the report
+            skipped[str(path)] = str(e)
+            continue
+        rows += [{"shape": shape.name, "method": m, **vals} for m, vals in results.items()]
+    if not rows:
+        raise PdtError(f"no shape could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
+    means = {m: {k: float(np.mean([r[k] for r in rows if r["method"] == m])) for k in METRICS}
+             for m in methods if any(r["method"] == m for r in rows)}
+    csv_path = report.with_suffix(".csv")
+
+    def write_csv(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["shape", "method", *METRICS])
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(csv_path, write_csv)
+    text = _markdown(means, len(paths) - len(skipped), o, csv_path.name)
+    if skipped:
+        text += "\nSkipped:\n" + "".join(f"- {p}: {why}\n" for p, why in skipped.items())
+    atomic_write(report, lambda tmp: tmp.write_text(text))
+    return means
+
+
+def _fmt(k: str, v: float) -> str:
+    if k in ("V", "F"):
+        return f"{v:.0f}"
+    if k in ("CD", "MMD"):
+        return f"{v * 100:.2f}e-2" if math.isfinite(v) else "inf"
+    return f"{v:.3f}"
+
+
+def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str) -> str:
+    head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
+    body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
+    return (f"# Remeshing evaluation ({n} shapes)\n\nConventions: {CONVENTIONS} Inputs: artist meshes densified "
+            f"at resolution {o.resolution} (winding number + marching cubes); {o.samples} surface samples per "
+            f"mesh; artist recall/precision at {o.tolerance}. Baselines get PDT's face count per shape (the "
+            f"artist's without PDT). Per-shape values: {csv_name}.\n\n" + head + body)
