@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
@@ -103,3 +104,24 @@ def test_ddp_two_processes_end_identical(tmp_path):
     assert all(torch.equal(a[k], b[k]) for k in a), "gradients are averaged across ranks"
     _, ckpt, state = load_checkpoint(tmp_path / "checkpoint.safetensors")
     assert state["step"] == 3 and all(torch.equal(ckpt[f"model.{k}"], a[k]) for k in a)
+
+
+def test_training_sources(tmp_path):
+    from pdt.training import load_shapes
+
+    lowpoly = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+    art = load_shapes(load_config("tiny", ["data.source=artist-procedural", "data.num_shapes=3"]))
+    assert len(art) == 3 and all(len(s.targets) >= 8 for s in art)
+    if not lowpoly.is_dir():
+        pytest.skip("shipped data missing")
+    cfg = load_config("tiny", ["data.source=artist-procedural+meshes", "data.num_shapes=2",
+                               f"data.path={lowpoly / 'kenney' / 'Castle_Kit_1.0'}", "data.split=train",
+                               f"data.cache={tmp_path}", "data.max_vertices=300"])
+    shapes = load_shapes(cfg)
+    meshes = shapes[2:]
+    assert len(meshes) >= 1 and all(len(s.targets) <= 300 for s in meshes)
+    assert all(np.abs(s.vertices).max() <= 0.5 + 1e-9 for s in shapes)
+    t = Trainer(cfg.override(SMALL + ["train.steps=2"]), tmp_path / "run", progress=False)
+    t.fit()
+    with pytest.raises(PdtError, match="needs data.path"):
+        load_config("tiny", ["data.source=meshes"])

@@ -57,8 +57,16 @@ class DiffusionConfig:
 
 @dataclass
 class DataConfig:
-    source: str = "procedural"  # procedural: random low-poly polyhedra (the built-in task)
-    num_shapes: int = 64  # procedural: how many fixed shapes to generate
+    # procedural: random low-poly polyhedra (the built-in task); artist-procedural: bevels, lathes,
+    # booleans...; meshes: the artist meshes under data.path (keypoints = their welded vertices);
+    # artist-procedural+meshes: both
+    source: str = "procedural"
+    num_shapes: int = 64  # procedural sources: how many fixed shapes to generate
+    path: str = ""  # meshes: a folder (searched recursively, Objaverse's glbs/ layout too) or a list file
+    split: str = "train"  # meshes: train | val | test part of the fixed-seed split by file
+    test_fraction: float = 0.1
+    val_fraction: float = 0.0
+    max_vertices: int = 8192  # meshes: drop meshes with more unique vertices (the paper's filter)
     num_points: int = 512  # N reference points per shape
     seed: int = 0
     rotate_up: bool = False  # augment: random rotation about the up (y) axis
@@ -68,7 +76,11 @@ class DataConfig:
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
     def validate(self) -> None:
-        _check(self.source == "procedural", f"data.source must be 'procedural', got {self.source!r}")
+        sources = ("procedural", "artist-procedural", "meshes", "artist-procedural+meshes")
+        _check(self.source in sources, f"data.source must be one of {', '.join(sources)}; got {self.source!r}")
+        _check("meshes" not in self.source or bool(self.path), "data.source with meshes needs data.path")
+        _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
+        _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")
         _check(self.num_points >= 1, "data.num_points must be >= 1")
         _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")

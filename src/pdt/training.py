@@ -11,6 +11,7 @@ import copy
 import json
 import math
 import os
+import tempfile
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -24,6 +25,10 @@ from tqdm import tqdm
 from pdt.checkpoint import load_checkpoint, load_weights, save_checkpoint, split_prefix
 from pdt.config import Config
 from pdt.data.dataset import ShapeDataset, cached_shapes
+from pdt.data.artist import find_meshes, preprocess, split_by_file
+from pdt.data.artist_procedural import artist_shapes
+from pdt.data.artist import find_meshes, preprocess, split_by_file
+from pdt.data.artist_procedural import artist_shapes
 from pdt.data.procedural import procedural_shapes
 from pdt.diffusion.ddpm import Diffusion
 from pdt.diffusion.schedules import get_schedule
@@ -62,15 +67,45 @@ class _Range(torch.utils.data.Sampler):
         return (self.stop - self.start) * self.batch
 
 
-def build_shapes(cfg: Config) -> ShapeDataset:
+def load_shapes(cfg: Config, progress: bool = False) -> list:
+    """The training shapes named by cfg.data (procedural ones and/or artist meshes from disk)."""
     d = cfg.data
-    build = lambda: procedural_shapes(d.num_shapes, d.seed)  # noqa: E731
-    # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
-    if d.cache:
-        Path(d.cache).mkdir(parents=True, exist_ok=True)
-        shapes = cached_shapes(Path(d.cache) / f"procedural-n{d.num_shapes}-seed{d.seed}.npz", build)
-    else:
-        shapes = build()
+    shapes = []
+    for source in d.source.split("+"):
+        if source == "meshes":
+            shapes += _mesh_shapes(cfg, progress)
+            continue
+        make = procedural_shapes if source == "procedural" else artist_shapes
+        build = lambda make=make: make(d.num_shapes, d.seed)  # noqa: E731
+        # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
+        if d.cache:
+            Path(d.cache).mkdir(parents=True, exist_ok=True)
+            shapes += cached_shapes(Path(d.cache) / f"{source}-n{d.num_shapes}-seed{d.seed}.npz", build)
+        else:
+            shapes += build()
+    return shapes
+
+
+def _mesh_shapes(cfg: Config, progress: bool) -> list:
+    d = cfg.data
+    root = Path(d.path)
+    paths = find_meshes(root)
+    if not paths:
+        raise PdtError(f"data.path {root}: no meshes found")
+    part = split_by_file(paths, seed=d.seed, test_fraction=d.test_fraction, val_fraction=d.val_fraction,
+                         root=root if root.is_dir() else None)[d.split]
+    cache = Path(d.cache) if d.cache else Path(tempfile.gettempdir()) / "pdt-cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    shapes, _ = preprocess(part, cache, workers=max(1, d.workers), max_vertices=d.max_vertices,
+                           root=root if root.is_dir() else None, progress=progress)
+    if not shapes:
+        raise PdtError(f"data.path {root}: none of the {len(part)} {d.split} meshes passed loading and filtering")
+    return shapes
+
+
+def build_shapes(cfg: Config, progress: bool = False) -> ShapeDataset:
+    d = cfg.data
+    shapes = load_shapes(cfg, progress)
     scale = (d.scale_min, d.scale_max) if (d.scale_min, d.scale_max) != (1.0, 1.0) else None
     return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale)
 
@@ -93,7 +128,7 @@ class Trainer:
             self.net = torch.nn.parallel.DistributedDataParallel(self.model, device_ids=ids)
         self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.train.lr, weight_decay=cfg.train.weight_decay)
         self.diffusion = build_diffusion(cfg)
-        self.shapes = shapes if shapes is not None else build_shapes(cfg)
+        self.shapes = shapes if shapes is not None else build_shapes(cfg, progress and self.rank == 0)
         self.step = 0
         if resume:
             path = self.out_dir / CHECKPOINT_NAME
