@@ -99,9 +99,9 @@ def test_cli_evaluate_remesh(trained_tiny, tmp_path):
     assert r.returncode == 0, r.stderr
     text = report.read_text()
     assert "| method | CD | MMD | COV | 1-NNA | V | F | artist_recall | artist_precision |" in text
-    assert all(f"| {m} |" in text for m in ("pdt", "qem", "voxel", "artist")) and "Conventions:" in text
+    assert all(f"| {m} |" in text for m in ("pdt", "qem", "isotropic", "voxel", "artist")) and "Conventions:" in text
     rows = list(csv.DictReader(open(report.with_suffix(".csv"))))
-    assert len(rows) == 8 and {r["method"] for r in rows} == {"pdt", "qem", "voxel", "artist"}
+    assert len(rows) == 10 and {r["method"] for r in rows} == {"pdt", "qem", "isotropic", "voxel", "artist"}
     artist = [r for r in rows if r["method"] == "artist"]
     assert all(float(r["artist_recall"]) == 1.0 and float(r["artist_precision"]) == 1.0 for r in artist)
     ours = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "pdt"}

@@ -134,7 +134,7 @@ def _evaluate(a: argparse.Namespace) -> int:
     paths = find_meshes(a.data)[: a.limit or None]
     if not paths:
         raise PdtError(f"--data {a.data}: no meshes found")
-    methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "voxel", "artist"])
+    methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
     model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
     o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed)
     report = Path(a.out)
@@ -206,8 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
         "a Table-1-like markdown report with a per-shape CSV beside it."))
     er.add_argument("--data", required=True, help="folder of artist meshes, a list file, or one mesh")
     er.add_argument("--checkpoint", default=None)
-    er.add_argument("--baseline", action="append", choices=["qem", "voxel", "artist"],
-                    help="baselines to run (repeatable; default: all)")
+    er.add_argument("--baseline", action="append", choices=["qem", "isotropic", "voxel", "cvt", "artist"],
+                    help="baselines to run (repeatable; default: qem, isotropic, voxel, artist; cvt needs the cvt extra)")
     er.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
     er.add_argument("--limit", type=int, default=0, help="evaluate only the first K meshes")
     er.add_argument("--resolution", type=int, default=128, help="densify resolution of the inputs")

@@ -6,9 +6,11 @@ dense input; outputs are compared with the input on 8192-point samples (CD, MMD,
 #V / #F, and with the artist mesh by the share of artist vertices recovered within `tolerance`
 and the share of output vertices within `tolerance` of an artist vertex.
 
-Methods: `pdt` (needs a checkpoint), `qem` (plain QEM), `voxel` (voxel remesh then decimation, as
-Blender's remesh does: the dense input re-voxelised at a coarse resolution, then QEM) and `artist`
-(the artist mesh itself: the reference row). Baselines that take a size get the face count of
+Methods: `pdt` (needs a checkpoint), `qem` (plain QEM), `isotropic` (Botsch-Kobbelt isotropic
+remeshing, gpytoolbox, with the edge length that gives the face count), `voxel` (voxel remesh then
+decimation, as Blender's remesh does: the dense input re-voxelised at a coarse resolution, then
+QEM), `cvt` (ACVD's approximate centroidal Voronoi clustering, the `pyacvd` optional extra) and
+`artist` (the artist mesh itself: the reference row). Baselines that take a size get the face count of
 PDT's output for that shape, or the artist's when PDT is not run.
 """
 from __future__ import annotations
@@ -28,7 +30,7 @@ from pdt.geometry.io import Mesh, atomic_write
 from pdt.geometry.qem import qem
 from pdt.geometry.sampling import sample_surface
 
-BASELINES = ("qem", "voxel", "artist")
+BASELINES = ("qem", "isotropic", "voxel", "cvt", "artist")
 METRICS = ("CD", "MMD", "COV", "1-NNA", "V", "F", "artist_recall", "artist_precision")
 
 
@@ -52,6 +54,43 @@ def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions
     return m
 
 
+def isotropic_remesh(mesh: Mesh, target_faces: int, iterations: int = 10) -> Mesh:
+    """Isotropic remeshing to about `target_faces` faces: equilateral triangles of edge h cover area A
+    with F = 4 A / (sqrt(3) h^2) faces; up to three corrections of h from the face count reached."""
+    import gpytoolbox
+
+    area = float(_area(mesh))
+    h = np.sqrt(4 * area / (np.sqrt(3) * max(target_faces, 4)))
+    best = None
+    for _ in range(4):  # corrections of h from the face count reached; keep the closest
+        v, f = gpytoolbox.remesh_botsch(mesh.vertices, mesh.faces.astype(np.int32), i=iterations, h=h)
+        if best is None or abs(len(f) - target_faces) < abs(len(best[1]) - target_faces):
+            best = (v, f)
+        if abs(len(f) - target_faces) <= 0.1 * target_faces:
+            break
+        h *= np.sqrt(len(f) / max(target_faces, 4))
+    return Mesh(np.asarray(best[0], dtype=np.float64), np.asarray(best[1], dtype=np.int64))
+
+
+def cvt_remesh(mesh: Mesh, target_faces: int) -> Mesh:
+    """ACVD clustering (pyacvd) into target_faces / 2 vertices (a closed mesh has F ~ 2 V)."""
+    try:
+        import pyacvd
+        import pyvista
+    except ImportError:
+        raise PdtError("the cvt baseline needs the cvt extra: pip install 'pdt[cvt]'") from None
+    faces = np.hstack([np.full((len(mesh.faces), 1), 3), mesh.faces]).ravel()
+    clus = pyacvd.Clustering(pyvista.PolyData(mesh.vertices, faces))
+    clus.cluster(max(4, target_faces // 2))
+    out = clus.create_mesh()
+    return Mesh(np.asarray(out.points, dtype=np.float64), np.asarray(out.faces).reshape(-1, 4)[:, 1:].astype(np.int64))
+
+
+def _area(mesh: Mesh) -> float:
+    a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
+    return 0.5 * float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
+
+
 def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> dict[str, dict[str, float]]:
     """artist: a unit-box artist mesh. Returns method -> metrics."""
     from pdt.apps.remesh import remesh
@@ -68,6 +107,10 @@ def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> d
     if "qem" in methods:
         r = qem(dense.vertices, dense.faces, target_faces=target)
         outputs["qem"] = Mesh(r.vertices, r.faces)
+    if "isotropic" in methods:
+        outputs["isotropic"] = isotropic_remesh(dense, target)
+    if "cvt" in methods:
+        outputs["cvt"] = cvt_remesh(dense, target)
     if "voxel" in methods:
         coarse = Mesh(*densify(dense.vertices, dense.faces, resolution=o.voxel_resolution))
         r = qem(coarse.vertices, coarse.faces, target_faces=target) if len(coarse.faces) > target else None
