@@ -91,3 +91,21 @@ def test_bad_input():
         constrained_qem(np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]), np.array([[0, 1, 2]]), [])
     with pytest.raises(PdtError, match="out of range"):
         constrained_qem(np.eye(3), np.array([[0, 1, 2]]), [5])
+
+
+def test_non_manifold_input_keeps_every_part():
+    a = trimesh.creation.box().subdivide().subdivide()
+    b = a.copy()
+    b.apply_translation((1, 1, 0))
+    both = trimesh.util.concatenate([a, b])
+    both.merge_vertices()  # the cubes now share the edge x = y = 0.5: its pieces have four faces
+    e = np.sort(both.edges, axis=1)
+    assert np.unique(e, axis=0, return_counts=True)[1].max() == 4, "non-manifold input"
+    v = both.vertices
+    corners = np.flatnonzero(np.all(np.isclose(np.abs(v - np.floor(v + 0.5)), 0.5), axis=1))
+    assert len(corners) == 14  # 8 + 8, two shared
+    r = constrained_qem(both.vertices, both.faces, corners)
+    assert np.array_equal(r.vertices[r.locked], both.vertices[np.sort(corners)])
+    assert len(r.vertices) == 14, "all unlocked vertices collapsed"
+    out = trimesh.Trimesh(r.vertices, r.faces, process=False)
+    assert out.area == pytest.approx(both.area, rel=1e-6), "no face dropped: both cubes kept whole"

@@ -76,12 +76,38 @@ def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, de
     return out_v, out_f, src
 
 
+def split_non_manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Give every edge-manifold patch its own copies of its vertices.
+
+    Faces are connected across edges that exactly two faces share; each connected patch gets its
+    own copy of the vertices it uses, so that OpenMesh (which refuses faces that would make an edge
+    or vertex non-manifold) accepts every face. Returns (vertices (V2, 3), faces (F, 3), copy_of (V2,)),
+    copy_of[i] being the input vertex that copy i duplicates.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nf = len(faces)
+    e = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    face_of = np.repeat(np.arange(nf), 3)
+    _, inv, counts = np.unique(e, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    two = counts[inv] == 2
+    order = np.argsort(inv[two], kind="stable")
+    pairs = face_of[two][order].reshape(-1, 2)
+    adj = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(nf, nf))
+    _, patch = connected_components(adj, directed=False)
+    keys = patch[:, None].astype(np.int64) * (faces.max() + 1) + faces  # (patch, vertex) pairs
+    uniq, new_faces = np.unique(keys.ravel(), return_inverse=True)
+    copy_of = uniq % (faces.max() + 1)
+    return vertices[copy_of], new_faces.reshape(-1, 3).astype(faces.dtype), copy_of
+
+
 def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal_deviations):
     om = _openmesh()
-    v, f = vertices, faces
-    src = np.arange(len(v), dtype=np.int64)
-    is_locked = np.zeros(len(v), dtype=bool)
-    is_locked[np.asarray(locked_idx, dtype=np.int64)] = True
+    v, f, src = split_non_manifold(vertices, faces)
+    is_locked = np.isin(src, np.asarray(locked_idx, dtype=np.int64))
+    target_vertices = target_vertices + int(is_locked.sum()) - len(np.unique(src[is_locked]))  # locked copies
     for deviation in normal_deviations:
         v, f, keep = _one_pass(om, v, f.astype(np.int32), np.flatnonzero(is_locked), target_vertices,
                                target_faces, deviation)
@@ -89,7 +115,9 @@ def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal
         done = len(f) <= target_faces if target_faces is not None else len(v) <= target_vertices
         if done:
             break
-    return v, f, src
+    # weld the patch copies back together: one output vertex per surviving input vertex
+    src_unique, first, remap = np.unique(src, return_index=True, return_inverse=True)
+    return v[first], remap.reshape(-1)[f], src_unique
 
 
 def constrained_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
