@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from pdt.data.procedural import random_rotation
 from pdt.data.shape import Shape
+from pdt.geometry.weld import weld_positions
 from pdt.errors import PdtError
 from pdt.geometry.normalize import fit_unit_box
 
@@ -262,15 +262,6 @@ def _hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # ----------------------------------------------------------------------------- placement, booleans
 
 
-def _random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """A uniformly random rotation matrix (3, 3) (QR of a Gaussian matrix, sign-fixed)."""
-    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q
-
-
 def _axis_rotation(rng: np.random.Generator) -> np.ndarray:
     """A random axis-aligned rotation (3, 3): a signed permutation with determinant +1."""
     q = np.eye(3)[rng.permutation(3)] * rng.choice([-1.0, 1.0], 3)
@@ -283,7 +274,7 @@ def _place(rng: np.random.Generator, mesh, free_rotation: float) -> tuple[np.nda
     """`mesh` (vertices (V, 3), faces (F, 3)) scaled anisotropically along its own axes, then
     rotated: freely with probability `free_rotation`, else axis-aligned."""
     vertices, faces = mesh
-    rot = _random_rotation(rng) if rng.random() < free_rotation else _axis_rotation(rng)
+    rot = random_rotation(rng) if rng.random() < free_rotation else _axis_rotation(rng)
     return (vertices * rng.uniform(0.4, 1.0, 3)) @ rot.T, faces
 
 
@@ -336,7 +327,7 @@ def _finish(vertices: np.ndarray, faces: np.ndarray, max_vertices: int):
     if len(vertices) < MIN_VERTICES or len(faces) < 4:
         return None
     vertices = fit_unit_box(vertices).apply(vertices)
-    vertices, faces = _weld(vertices, faces, WELD_TOLERANCE)
+    vertices, faces = weld_positions(vertices, faces, WELD_TOLERANCE)
     if not MIN_VERTICES <= len(vertices) <= max_vertices:
         return None
     vertices = fit_unit_box(vertices).apply(vertices)  # welding may move the box slightly
@@ -356,18 +347,3 @@ def _finish(vertices: np.ndarray, faces: np.ndarray, max_vertices: int):
     return vertices, np.ascontiguousarray(faces, np.int64)
 
 
-def _weld(vertices: np.ndarray, faces: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Merge vertices (V, 3) within `tol` (connected components; the first index of each is
-    kept), drop faces (F, 3) that collapse and vertices no face uses."""
-    pairs = cKDTree(vertices).query_pairs(tol, output_type="ndarray")
-    n = len(vertices)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    comp = connected_components(graph, directed=False)[1]
-    faces = comp[faces]
-    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
-    used = np.unique(faces)
-    first = np.full(comp.max() + 1, n)
-    np.minimum.at(first, comp, np.arange(n))
-    remap = np.full(comp.max() + 1, -1)
-    remap[used] = np.arange(len(used))
-    return vertices[first[used]], remap[faces].astype(np.int64)

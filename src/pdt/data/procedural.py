@@ -18,11 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
-from scipy.sparse.csgraph import connected_components
-from scipy.sparse import coo_matrix
 
 from pdt.data.shape import Shape
+from pdt.geometry.weld import weld_positions
 from pdt.errors import PdtError
 from pdt.geometry.normalize import fit_unit_box
 
@@ -44,7 +42,7 @@ def random_polyhedron(rng: np.random.Generator, kind: str | None = None) -> Shap
     else:
         vertices, faces, name = _part(rng, kind)
     vertices = fit_unit_box(vertices).apply(vertices)
-    vertices, faces = _weld(vertices, faces, WELD_TOLERANCE)
+    vertices, faces = weld_positions(vertices, faces, WELD_TOLERANCE)
     return Shape(vertices, faces, vertices.copy(), name)
 
 
@@ -77,7 +75,7 @@ def _part(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.ndarray, 
         points = rng.normal(size=(int(rng.integers(5, 13)), 3))
         name = "hull"
     points = points * rng.uniform(0.3, 1.0, size=3)
-    points = points @ _random_rotation(rng).T
+    points = points @ random_rotation(rng).T
     hull = trimesh.convex.convex_hull(points)
     used = np.unique(hull.faces)  # interior points of a random hull are not vertices
     remap = np.full(len(hull.vertices), -1)
@@ -88,7 +86,7 @@ def _part(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.ndarray, 
     return vertices, remap[np.asarray(hull.faces)].astype(np.int64), name
 
 
-def _random_rotation(rng: np.random.Generator) -> np.ndarray:
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
     """A uniformly random rotation matrix (3, 3) (QR of a Gaussian matrix, sign-fixed)."""
     q, r = np.linalg.qr(rng.normal(size=(3, 3)))
     q = q * np.sign(np.diag(r))
@@ -114,18 +112,3 @@ def _place_overlapping(rng: np.random.Generator, parts):
     return np.concatenate(placed), np.concatenate(all_f), names
 
 
-def _weld(vertices: np.ndarray, faces: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Merge vertices within `tol` (connected components of the tol-graph, first index kept);
-    drop faces that become degenerate and vertices no face uses."""
-    pairs = cKDTree(vertices).query_pairs(tol, output_type="ndarray")
-    n = len(vertices)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    comp = connected_components(graph, directed=False)[1]
-    faces = comp[faces]
-    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2])]
-    used = np.unique(faces)
-    first = np.full(comp.max() + 1, n)
-    np.minimum.at(first, comp, np.arange(n))
-    remap = np.full(comp.max() + 1, -1)
-    remap[used] = np.arange(len(used))
-    return vertices[first[used]], remap[faces].astype(np.int64)
