@@ -21,7 +21,7 @@ from pdt.geometry.normals import estimate_normals
 from pdt.geometry.proximity import SurfaceQuery
 from pdt.geometry.sampling import sample_surface
 from pdt.models.denoiser import Denoiser
-from pdt.training import Trainer, build_diffusion
+from pdt.training import Trainer, build_diffusion, build_model
 
 
 def remesh(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
@@ -30,6 +30,14 @@ def remesh(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
 
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _remesh(mesh, model=model, **kwargs)
+
+
+def rig(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
+    """Rig a character mesh (see `pdt.apps.rig.rig`); `model` None needs joints=..."""
+    from pdt.apps.rig import rig as _rig
+
+    mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
+    return _rig(mesh, model=model, **kwargs)
 
 
 def train(config: Config | str, out_dir: str | Path, *, overrides: list[str] | None = None, resume: bool = False,
@@ -41,7 +49,10 @@ def train(config: Config | str, out_dir: str | Path, *, overrides: list[str] | N
 
 @dataclass
 class PDTModel:
-    """A trained denoiser (EMA weights), its config and its diffusion process."""
+    """A trained denoiser (EMA weights), its config and its diffusion process.
+
+    With config.model.kind == "regression", `denoiser` is the feed-forward baseline (a Regressor)
+    and `sample` runs it once instead of the diffusion sampler."""
 
     config: Config
     denoiser: Denoiser
@@ -55,7 +66,7 @@ def load(path: str | Path, device: str = "cpu", weights: str = "ema") -> PDTMode
     if weights not in ("ema", "model"):
         raise ValueError("weights must be 'ema' or 'model'")
     cfg, tensors, state = load_checkpoint(path)
-    net = Denoiser(cfg.model)
+    net = build_model(cfg)
     load_weights(net, split_prefix(tensors, f"{weights}."), path, cfg.preset)
     dev = torch.device(device)
     return PDTModel(cfg, net.to(dev).eval(), build_diffusion(cfg), int(state.get("step", 0)), dev)
@@ -116,6 +127,12 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     dev, net = model.device, model.denoiser
     ref_t = torch.as_tensor(ref, dtype=torch.float32, device=dev)[None]
     nrm_t = torch.as_tensor(normals, dtype=torch.float32, device=dev)[None]
+    if model.config.model.kind == "regression":
+        with torch.no_grad():
+            pts_unit = net(ref_t, nrm_t)[0].double().cpu().numpy() / s
+        if guidance is not None:
+            notes.append("SGA off: the regression baseline has no sampling steps to guide")
+        return _finish(pts_unit, ref, norm, threshold or sc.threshold, min_cluster or sc.min_cluster, notes)
     with torch.no_grad():
         f_ref = net.encode(ref_t, nrm_t)  # once per shape, not once per step
     gen = torch.Generator(device=dev).manual_seed(seed)
@@ -131,12 +148,19 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     def to_input(x: torch.Tensor) -> np.ndarray:
         return norm.undo(x[0].double().cpu().numpy() / s)
 
-    pts_unit = result.x0[0].double().cpu().numpy() / s
+    out = _finish(result.x0[0].double().cpu().numpy() / s, ref, norm, threshold or sc.threshold,
+                  min_cluster or sc.min_cluster, notes)
+    out.trajectory_t = result.trajectory_t
+    out.trajectory_x = [to_input(x) for x in result.trajectory_x]
+    out.trajectory_x0 = [to_input(x) for x in result.trajectory_x0]
+    return out
+
+
+def _finish(pts_unit: np.ndarray, ref: np.ndarray, norm: Normalization, threshold: float, min_cluster: int,
+            notes: list[str]) -> Transform:
+    """Cluster the final points (unit-box frame) and return everything in the input's coordinates."""
     if not np.all(np.isfinite(pts_unit)):
         raise PdtError("sampling diverged (non-finite points); is the checkpoint trained?")
-    clusters = cluster(pts_unit, threshold or sc.threshold, min_cluster or sc.min_cluster)
-    return Transform(reference=norm.undo(ref),
-                     points=norm.undo(pts_unit), structure=norm.undo(clusters.centroids),
-                     cluster_sizes=clusters.sizes, labels=clusters.labels, normalization=norm,
-                     trajectory_t=result.trajectory_t, trajectory_x=[to_input(x) for x in result.trajectory_x],
-                     trajectory_x0=[to_input(x) for x in result.trajectory_x0], notes=notes)
+    clusters = cluster(pts_unit, threshold, min_cluster)
+    return Transform(reference=norm.undo(ref), points=norm.undo(pts_unit), structure=norm.undo(clusters.centroids),
+                     cluster_sizes=clusters.sizes, labels=clusters.labels, normalization=norm, notes=notes)

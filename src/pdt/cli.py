@@ -146,6 +146,59 @@ def _evaluate(a: argparse.Namespace) -> int:
     return 0
 
 
+def _rig(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.apps.rig import rig, rig_format, write_rig
+    from pdt.geometry.io import load_mesh, load_points_ply, save_points_ply
+
+    out = Path(a.out)
+    fmt = rig_format(out, a.format)
+    if not out.parent.is_dir():
+        raise PdtError(f"-o {out}: directory {out.parent} does not exist")
+    mesh = load_mesh(a.input)
+    joints = None
+    if a.joints:
+        joints = load_points_ply(a.joints)[0] if a.joints.lower().endswith(".ply") else load_mesh(a.joints).vertices
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint and joints is None else None
+    res = rig(mesh, model=model, joints=joints, num_points=a.points, steps=a.steps, threshold=a.threshold,
+              seed=a.seed, weights=a.weights, progress=not a.quiet)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    jp = out.with_suffix(".joints.ply")
+    save_points_ply(jp, res.joints)
+    if res.rig is None:
+        raise PdtError(f"{a.input} is a point cloud: a skeleton needs faces; wrote the predicted joints to {jp}")
+    written = write_rig(res, out, fmt)
+    print(f"{len(mesh.vertices)} vertices -> {len(res.joints)} joints, {len(res.rig.bones)} bones, root "
+          f"{res.rig.names[res.rig.root]!r}; wrote " + ", ".join(str(p) for p in [*written, jp]))
+    return 0
+
+
+def _evaluate_joints(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.data.rigged import rigged_characters
+    from pdt.evaluation.joints_eval import JointsEvalOptions, evaluate
+
+    chars = rigged_characters(a.data, split=a.split, seed=a.seed, test_fraction=1.0 if a.split == "test" else 0.1)
+    chars = chars[: a.limit or None]
+    models = {}
+    if a.checkpoint:
+        models["pdt"] = api.load(a.checkpoint, device=a.device)
+    if a.regression:
+        models["regression"] = api.load(a.regression, device=a.device)
+        if models["regression"].config.model.kind != "regression":
+            raise PdtError(f"--regression {a.regression}: not a regression checkpoint (model.kind is "
+                           f"{models['regression'].config.model.kind!r})")
+    methods = list(models) + list(a.baseline or ["skeleton"])
+    o = JointsEvalOptions(num_points=a.points, steps=a.steps, seed=a.seed, tolerance=a.tolerance)
+    report = Path(a.out)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    means = evaluate(chars, methods, models, o, report, progress=not a.quiet, source=str(a.data))
+    print(report.read_text())
+    print(f"wrote {report} and {report.with_suffix('.csv')} ({len(chars)} characters, methods {', '.join(means)})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pdt.config import preset_names
 
@@ -199,6 +252,24 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(fn=_remesh)
 
+    g = sub.add_parser("rig", help="character mesh -> joints, skeleton and skin weights", description=(
+        "Predict joints inside the character with PDT (inward SGA), connect them into a skeleton (a spanning tree "
+        "that avoids leaving the body), compute bone-heat skin weights, and write GLB (skinned mesh + armature), "
+        "RigNet text (+ OBJ) or JSON. The joints are also written as OUT.joints.ply."))
+    g.add_argument("input")
+    g.add_argument("-o", "--out", required=True, help="OUT.glb, OUT.txt (RigNet) or OUT.json")
+    g.add_argument("--checkpoint", default=None, help="a joints checkpoint (e.g. pdt train paper-joints)")
+    g.add_argument("--joints", default=None, help="use these joints (PLY or any point file) instead of PDT")
+    g.add_argument("--format", default=None, choices=["glb", "rignet", "json"], help="default: from the suffix")
+    g.add_argument("--weights", default="heat", choices=["heat", "distance"], help="skin weights (default: bone heat)")
+    g.add_argument("--steps", type=int, default=None)
+    g.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
+    g.add_argument("--points", type=int, default=None, help="reference points N (default: the checkpoint's)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    g.add_argument("--quiet", action="store_true")
+    g.set_defaults(fn=_rig)
+
     e = sub.add_parser("evaluate", help="evaluate against baselines", description="Evaluate a task against baselines.")
     esub = e.add_subparsers(dest="task", required=True)
     er = esub.add_parser("remesh", help="remeshing, paper Table 1", description=(
@@ -217,6 +288,25 @@ def build_parser() -> argparse.ArgumentParser:
     er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     er.add_argument("--quiet", action="store_true")
     er.set_defaults(fn=_evaluate)
+    ej = esub.add_parser("joints", help="joint prediction, paper Table 2", description=(
+        "Predict the joints of every rigged character in --data with PDT (given --checkpoint), the feed-forward "
+        "regression baseline (given --regression) and the classical skeleton baseline, and write a Table-2-like "
+        "markdown report with a per-shape CSV beside it."))
+    ej.add_argument("--data", required=True, help="folder of glTF skins, or a ModelsResource-RigNetv1 folder")
+    ej.add_argument("--split", default="test", choices=["train", "val", "test"],
+                    help="RigNet layout: which split file; a glTF folder: test = every file (default)")
+    ej.add_argument("--checkpoint", default=None, help="a PDT joints checkpoint")
+    ej.add_argument("--regression", default=None, help="a checkpoint trained with model.kind=regression")
+    ej.add_argument("--baseline", action="append", choices=["skeleton"], help="classical baselines (default: skeleton)")
+    ej.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
+    ej.add_argument("--limit", type=int, default=0, help="evaluate only the first K characters")
+    ej.add_argument("--tolerance", type=float, default=0.1, help="Hungarian hit radius (unit-box frame)")
+    ej.add_argument("--points", type=int, default=None)
+    ej.add_argument("--steps", type=int, default=None)
+    ej.add_argument("--seed", type=int, default=0)
+    ej.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    ej.add_argument("--quiet", action="store_true")
+    ej.set_defaults(fn=_evaluate_joints)
 
     d = sub.add_parser("demo", help="train a tiny model briefly and transform a shape", description=(
         "The built-in default job: train the tiny preset on procedural polyhedra for MINUTES, then transform "

@@ -25,8 +25,12 @@ class ModelConfig:
     pvcnn_resolutions: tuple[int, ...] = (16, 8)  # voxel grid side r of each PVConv block
     pos_frequencies: int = 8  # Fourier octaves of the positional embedding of x_t
     use_normals: bool = True  # feed reference normals to PVCNN besides coordinates
+    # diffusion: the PDT denoiser; regression: the paper's feed-forward baseline (PVCNN + per-point
+    # MLP regressing F(p) directly; depth = number of residual MLP blocks)
+    kind: str = "diffusion"
 
     def validate(self) -> None:
+        _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
         _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")
         _check(self.width % self.heads == 0, f"model.width ({self.width}) must be divisible by model.heads ({self.heads})")
         _check(self.mlp_ratio > 0, "model.mlp_ratio must be > 0")
@@ -59,7 +63,9 @@ class DiffusionConfig:
 class DataConfig:
     # procedural: random low-poly polyhedra (the built-in task); artist-procedural: bevels, lathes,
     # booleans...; meshes: the artist meshes under data.path (keypoints = their welded vertices);
-    # artist-procedural+meshes: both
+    # characters: procedural characters (targets = joints); rigs: rigged characters under data.path
+    # (glTF skins, RigNet obj + rig txt, or the ModelsResource-RigNetv1 layout; targets = deforming
+    # joints). Join several with '+', e.g. artist-procedural+meshes or characters+rigs.
     source: str = "procedural"
     num_shapes: int = 64  # procedural sources: how many fixed shapes to generate
     path: str = ""  # meshes: a folder (searched recursively, Objaverse's glbs/ layout too) or a list file
@@ -76,9 +82,12 @@ class DataConfig:
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
     def validate(self) -> None:
-        sources = ("procedural", "artist-procedural", "meshes", "artist-procedural+meshes")
-        _check(self.source in sources, f"data.source must be one of {', '.join(sources)}; got {self.source!r}")
-        _check("meshes" not in self.source or bool(self.path), "data.source with meshes needs data.path")
+        sources = ("procedural", "artist-procedural", "meshes", "characters", "rigs")
+        parts = self.source.split("+")
+        _check(all(p in sources for p in parts) and len(set(parts)) == len(parts),
+               f"data.source must be one of {', '.join(sources)} or several joined by '+'; got {self.source!r}")
+        _check(not ({"meshes", "rigs"} <= set(parts)), "data.source cannot use both meshes and rigs (one data.path)")
+        _check(not ({"meshes", "rigs"} & set(parts)) or bool(self.path), f"data.source {self.source} needs data.path")
         _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")

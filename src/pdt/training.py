@@ -27,13 +27,12 @@ from pdt.config import Config
 from pdt.data.dataset import ShapeDataset, cached_shapes
 from pdt.data.artist import find_meshes, preprocess, split_by_file
 from pdt.data.artist_procedural import artist_shapes
-from pdt.data.artist import find_meshes, preprocess, split_by_file
-from pdt.data.artist_procedural import artist_shapes
 from pdt.data.procedural import procedural_shapes
 from pdt.diffusion.ddpm import Diffusion
 from pdt.diffusion.schedules import get_schedule
 from pdt.errors import PdtError
 from pdt.models.denoiser import Denoiser
+from pdt.models.regressor import Regressor
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
 
@@ -75,7 +74,16 @@ def load_shapes(cfg: Config, progress: bool = False) -> list:
         if source == "meshes":
             shapes += _mesh_shapes(cfg, progress)
             continue
-        make = procedural_shapes if source == "procedural" else artist_shapes
+        if source == "rigs":
+            from pdt.data.rigged import rigged_shapes
+
+            shapes += rigged_shapes(d.path, split=d.split, seed=d.seed, test_fraction=d.test_fraction,
+                                    val_fraction=d.val_fraction, max_vertices=d.max_vertices, progress=progress)
+            continue
+        if source == "characters":
+            from pdt.data.characters import character_shapes as make
+        else:
+            make = procedural_shapes if source == "procedural" else artist_shapes
         build = lambda make=make: make(d.num_shapes, d.seed)  # noqa: E731
         # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
         if d.cache:
@@ -110,6 +118,11 @@ def build_shapes(cfg: Config, progress: bool = False) -> ShapeDataset:
     return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale)
 
 
+def build_model(cfg: Config) -> torch.nn.Module:
+    """The network named by cfg.model.kind: the PDT denoiser or the feed-forward regression baseline."""
+    return (Regressor if cfg.model.kind == "regression" else Denoiser)(cfg.model)
+
+
 def build_diffusion(cfg: Config) -> Diffusion:
     return Diffusion(get_schedule(cfg.diffusion.schedule, cfg.diffusion.timesteps))
 
@@ -120,7 +133,7 @@ class Trainer:
         self.cfg, self.out_dir, self.progress = cfg, Path(out_dir), progress
         self.rank, self.world, self.device = _init_distributed(device)
         torch.manual_seed(cfg.train.seed)  # identical initial weights on every rank
-        self.model = Denoiser(cfg.model).to(self.device)
+        self.model = build_model(cfg).to(self.device)
         self.ema = copy.deepcopy(self.model).requires_grad_(False)
         self.net = self.model
         if self.world > 1:
@@ -154,7 +167,10 @@ class Trainer:
         autocast = (torch.autocast(self.device.type, dtype=torch.bfloat16)
                     if tc.precision == "bfloat16" else nullcontext())
         with autocast:
-            loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise)
+            if self.cfg.model.kind == "regression":  # the feed-forward baseline: F(p) directly, same MSE
+                loss = torch.nn.functional.mse_loss(self.net(ref, normals).float(), x0)
+            else:
+                loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip > 0:

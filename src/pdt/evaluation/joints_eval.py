@@ -1,0 +1,136 @@
+"""Joint prediction against baselines through one harness (paper Table 2).
+
+Every character is loaded, normalised to the unit box by its mesh, and its ground truth is its
+deforming joints with near-duplicates merged (0.0025). Methods:
+  pdt         PDT with inward SGA, clustered (needs a joints checkpoint);
+  regression  the paper's feed-forward PVCNN regression of F(p), clustered the same way (a
+              checkpoint trained with model.kind=regression on the same data);
+  skeleton    classical curve-skeleton joints (branch points, end points and points along the
+              branches; see pdt.rigging.baselines).
+Bones: PDT and regression joints are connected by pdt's skeleton assembly; the skeleton baseline
+has its own bones; the ground truth bones are the rig's hierarchy. All distances in the unit-box
+frame of the character's mesh.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pdt.errors import PdtError
+from pdt.geometry.io import atomic_write
+
+METRICS = ("CD-J2J", "CD-J2B", "CD-B2B", "IoU", "precision", "recall", "#joints", "#true")
+METHODS = ("pdt", "regression", "skeleton")
+
+
+@dataclass
+class JointsEvalOptions:
+    num_points: int | None = None  # reference points (default: the checkpoint's)
+    steps: int | None = None
+    seed: int = 0
+    tolerance: float = 0.1  # Hungarian hit radius (method notes)
+    skeleton_method: str = "wavefront"
+
+
+def _gt_bones(rig) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth joints (all, unit frame) and their bones (parent, child)."""
+    return rig.joints, rig.bones
+
+
+def predict(method: str, shape, models: dict, o: JointsEvalOptions) -> tuple[np.ndarray, np.ndarray | None]:
+    """One method on one unit-box character Shape -> (joints (K, 3), bones (B, 2) or None)."""
+    from pdt.geometry.io import Mesh
+
+    mesh = Mesh(shape.vertices, shape.faces)
+    if method in ("pdt", "regression"):
+        from pdt.api import sample
+        from pdt.rigging.skeleton import connect_joints
+
+        res = sample(models[method], mesh, num_points=o.num_points, steps=o.steps,
+                     sga="inward" if method == "pdt" else "none", seed=o.seed)
+        joints = res.structure
+        bones = connect_joints(joints, shape.vertices, shape.faces).bones if len(joints) else None
+        return joints, bones
+    if method == "skeleton":
+        from pdt.rigging.baselines import skeletonize_joints
+
+        return skeletonize_joints(shape.vertices, shape.faces, method=o.skeleton_method)
+    raise PdtError(f"unknown joints method {method!r}; use one of {', '.join(METHODS)}")
+
+
+def measure(joints: np.ndarray, bones: np.ndarray | None, shape, rig, o: JointsEvalOptions) -> dict[str, float]:
+    from pdt.evaluation.joint_metrics import bone_metrics, joint_metrics
+
+    m = joint_metrics(joints, shape.targets, tolerance=o.tolerance)
+    out = {"CD-J2J": m["cd_j2j"], "IoU": m["iou"], "precision": m["precision"], "recall": m["recall"],
+           "#joints": float(len(joints)), "#true": float(len(shape.targets))}
+    gj, gb = _gt_bones(rig)
+    if bones is not None and len(bones) and len(gb):
+        b = bone_metrics(joints, bones, gj, gb)
+        out["CD-J2B"], out["CD-B2B"] = b["cd_j2b"], b["cd_b2b"]
+    else:
+        out["CD-J2B"] = out["CD-B2B"] = float("nan")
+    return out
+
+
+def evaluate(characters: list, methods: list[str], models: dict, o: JointsEvalOptions, report: Path,
+             progress: bool = True, source: str = "") -> dict[str, dict[str, float]]:
+    """characters: [(Shape, Rig)] in the unit-box frame. Writes REPORT.md and REPORT.csv."""
+    rows, skipped = [], {}
+    for shape, rig in tqdm(characters, desc="evaluate joints", disable=not progress, dynamic_ncols=True):
+        for method in methods:
+            try:
+                joints, bones = predict(method, shape, models, o)
+                vals = measure(joints, bones, shape, rig, o)
+            except PdtError as e:  # listed in the report; one failing shape must not end the run
+                skipped[f"{shape.name} ({method})"] = str(e)
+                continue
+            rows.append({"shape": shape.name, "method": method, **vals})
+    if not rows:
+        raise PdtError(f"no character could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
+    means = {}
+    for m in methods:
+        mine = [r for r in rows if r["method"] == m]
+        if mine:
+            means[m] = {k: float(np.nanmean([r[k] for r in mine])) if not all(math.isnan(r[k]) for r in mine)
+                        else float("nan") for k in METRICS}
+    csv_path = report.with_suffix(".csv")
+
+    def write_csv(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["shape", "method", *METRICS])
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(csv_path, write_csv)
+    text = _markdown(means, len(characters), o, csv_path.name, source)
+    if skipped:
+        text += "\nSkipped:\n" + "".join(f"- {k}: {why}\n" for k, why in skipped.items())
+    atomic_write(report, lambda tmp: tmp.write_text(text))
+    return means
+
+
+def _fmt(k: str, v: float) -> str:
+    if math.isnan(v):
+        return "-"
+    if k.startswith("#"):
+        return f"{v:.1f}"
+    if k.startswith("CD"):
+        return f"{v * 100:.2f}e-2" if math.isfinite(v) else "inf"
+    return f"{v * 100:.1f}%"
+
+
+def _markdown(means: dict, n: int, o: JointsEvalOptions, csv_name: str, source: str) -> str:
+    from pdt.evaluation.joint_metrics import CONVENTIONS
+
+    head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
+    body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
+    return (f"# Joint prediction evaluation ({n} characters{', ' + source if source else ''})\n\n"
+            f"Conventions: {CONVENTIONS} Ground truth: the deforming joints, merged within 0.0025; hits at "
+            f"{o.tolerance} by Hungarian matching. Means over characters (CD-J2B/B2B over those with bones). "
+            f"Per-shape values: {csv_name}.\n\n" + head + body)

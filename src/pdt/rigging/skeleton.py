@@ -1,0 +1,555 @@
+"""From predicted joints to an animatable skeleton: bone tree, skin weights, linear blend skinning.
+
+PDT predicts joints as an unordered point set inside a character mesh (paper 5.2). This module
+
+* `connect_joints` links them into a bone tree: the minimum spanning tree of the complete graph on
+  the joints, each edge costing its length times (1 + outside_penalty * the fraction of the segment
+  that lies outside the body), "outside" meaning |generalised winding number| < 0.5 at points
+  sampled along the segment (so open, multi-part and even inside-out meshes work). The root is the
+  centre of the tree (see `connect_joints`), and joints are renumbered in breadth-first order.
+* `skin_weights` computes (V, J) skin weights with Pinocchio's bone heat (Baran & Popovic 2007) or a
+  plain inverse-distance rule, with visibility tested by winding numbers.
+* `linear_blend_skinning` poses the mesh from per-joint rotations (used to check a rig deforms
+  sensibly).
+
+Weight convention: the bone from parent joint p to child joint c is driven by p. Each bone's heat
+weight goes to its parent joint, so rotating joint p in a glTF / linear-blend-skinning viewer turns
+the segment p -> c (and, through the hierarchy, everything below c). Leaf joints drive no bone and
+get zero weight; a single-joint rig gives every vertex weight 1 on its root.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pdt.errors import PdtError
+from pdt.rigging.rig import Rig
+
+ROOT_RULE = ("tree centre: smallest eccentricity in bone-length distance along the tree; joints within "
+             "5% of the tree diameter of the minimum are tied and the one closest to the area-weighted "
+             "surface centroid wins (then the smaller eccentricity, then the lower input index)")
+
+
+# ----------------------------------------------------------------------------- input checks
+
+
+def _check_joints(joints) -> np.ndarray:
+    try:
+        j = np.asarray(joints, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PdtError("joints must be a (J, 3) array of numbers") from None
+    if j.size == 0:
+        return np.zeros((0, 3))
+    if j.ndim != 2 or j.shape[1] != 3:
+        raise PdtError(f"joints must have shape (J, 3), got {j.shape}")
+    if not np.isfinite(j).all():
+        raise PdtError("joints contain NaN or infinite coordinates")
+    return np.ascontiguousarray(j)
+
+
+def _check_mesh(vertices, faces, *, need_faces: bool) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        v = np.ascontiguousarray(vertices, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PdtError("mesh vertices must be a (V, 3) array of numbers") from None
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise PdtError(f"mesh vertices must have shape (V, 3) with V > 0, got {v.shape}")
+    if not np.isfinite(v).all():
+        raise PdtError("mesh vertices contain NaN or infinite coordinates")
+    f = np.asarray(faces if faces is not None else np.zeros((0, 3)))
+    if f.size == 0:
+        f = np.zeros((0, 3), dtype=np.int64)
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise PdtError(f"mesh faces must have shape (F, 3), got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        if not np.all(np.isfinite(f)) or not np.all(f == np.round(f)):
+            raise PdtError("mesh faces must hold integer vertex indices")
+    f = np.ascontiguousarray(f, dtype=np.int64)
+    if len(f) and (f.min() < 0 or f.max() >= len(v)):
+        raise PdtError(f"mesh face indices out of range for {len(v)} vertices")
+    if need_faces and len(f) == 0:
+        raise PdtError("the mesh has no faces: inside/outside tests need a triangle mesh")
+    return v, f
+
+
+# ----------------------------------------------------------------------------- geometry helpers
+
+
+def _inside(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(M,) bool: |fast generalised winding number| > 0.5 (inside-out meshes count as solid too)."""
+    import igl
+
+    if len(points) == 0:
+        return np.zeros(0, dtype=bool)
+    w = igl.fast_winding_number(vertices, faces, np.ascontiguousarray(points, dtype=np.float64))
+    return np.abs(w) > 0.5
+
+
+def _surface_centroid(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if len(faces) == 0 or area.sum() <= 0:
+        return vertices.mean(axis=0)
+    return (tri.mean(axis=1) * area[:, None]).sum(axis=0) / area.sum()
+
+
+def _closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """points (N, 3), segments a, b (N, 3) paired row by row -> closest points (N, 3), distances (N,)."""
+    ab = b - a
+    den = np.einsum("ij,ij->i", ab, ab)
+    t = np.einsum("ij,ij->i", points - a, ab) / np.where(den > 0, den, 1.0)
+    t = np.clip(np.where(den > 0, t, 0.0), 0.0, 1.0)
+    c = a + t[:, None] * ab
+    return c, np.linalg.norm(points - c, axis=1)
+
+
+def _nearest_bones(points: np.ndarray, a: np.ndarray, b: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k nearest of B segments to each of N points: indices (N, k) and distances (N, k), nearest first."""
+    n, nb = len(points), len(a)
+    k = min(k, nb)
+    idx = np.empty((n, k), dtype=np.int64)
+    dist = np.empty((n, k))
+    ab = b - a
+    den = np.einsum("ij,ij->i", ab, ab)
+    safe = np.where(den > 0, den, 1.0)
+    step = max(1, 2_000_000 // max(nb, 1))
+    for s in range(0, n, step):
+        p = points[s:s + step]
+        ap = p[:, None, :] - a[None]  # (n, B, 3)
+        t = np.clip(np.where(den > 0, np.einsum("nbi,bi->nb", ap, ab) / safe, 0.0), 0.0, 1.0)
+        d = np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
+        if k < nb:
+            part = np.argpartition(d, k - 1, axis=1)[:, :k]
+        else:
+            part = np.broadcast_to(np.arange(nb), d.shape)
+        dp = np.take_along_axis(d, part, axis=1)
+        order = np.argsort(dp, axis=1, kind="stable")
+        idx[s:s + step] = np.take_along_axis(part, order, axis=1)
+        dist[s:s + step] = np.take_along_axis(dp, order, axis=1)
+    return idx, dist
+
+
+def _visible(vertices, faces, points, targets, samples: int) -> np.ndarray:
+    """(N,) bool: the segment points[i] -> targets[i] stays inside the body at `samples` interior
+    points (t = 1/(samples+1) .. samples/(samples+1); the end points sit on the surface / on the bone
+    and are not tested)."""
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    t = np.arange(1, samples + 1) / (samples + 1)
+    q = points[:, None, :] + t[None, :, None] * (targets - points)[:, None, :]
+    ok = _inside(vertices, faces, q.reshape(-1, 3)).reshape(n, samples)
+    return ok.all(axis=1)
+
+
+# ----------------------------------------------------------------------------- bone tree
+
+
+def _segment_outside_fraction(vertices, faces, joints, ii, jj, step, min_samples=8, max_samples=64):
+    """Fraction of each segment joints[ii] -> joints[jj] outside the body (midpoint samples)."""
+    seg = joints[jj] - joints[ii]
+    length = np.linalg.norm(seg, axis=1)
+    counts = np.clip(np.ceil(length / step), min_samples, max_samples).astype(np.int64)
+    owner = np.repeat(np.arange(len(ii)), counts)
+    start = np.cumsum(counts) - counts
+    k = np.arange(counts.sum()) - start[owner]
+    t = (k + 0.5) / counts[owner]
+    pts = joints[ii][owner] + t[:, None] * seg[owner]
+    out = ~_inside(vertices, faces, pts)
+    return np.bincount(owner, weights=out, minlength=len(ii)) / counts
+
+
+def _prim(cost: np.ndarray) -> np.ndarray:
+    """Minimum spanning tree of a dense symmetric cost matrix; returns (J,) tree-parent from joint 0
+    (-1 for 0). Ties go to the lower index (argmin), so the result is deterministic."""
+    n = len(cost)
+    in_tree = np.zeros(n, dtype=bool)
+    best = np.full(n, np.inf)
+    link = np.full(n, -1, dtype=np.int64)
+    best[0] = 0.0
+    for _ in range(n):
+        cand = np.where(in_tree, np.inf, best)
+        u = int(np.argmin(cand))
+        in_tree[u] = True
+        better = (~in_tree) & (cost[u] < best)
+        best[better] = cost[u][better]
+        link[better] = u
+    return link
+
+
+def _tree_distances(n: int, edges: list[tuple[int, int, float]]) -> np.ndarray:
+    adj: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+    for a, b, w in edges:
+        adj[a].append((b, w))
+        adj[b].append((a, w))
+    dist = np.zeros((n, n))
+    for s in range(n):
+        seen = np.zeros(n, dtype=bool)
+        seen[s] = True
+        stack = [s]
+        while stack:
+            u = stack.pop()
+            for v, w in adj[u]:
+                if not seen[v]:
+                    seen[v] = True
+                    dist[s, v] = dist[s, u] + w
+                    stack.append(v)
+    return dist
+
+
+def connect_joints(joints, vertices, faces, root: int | None = None, outside_penalty: float = 20.0,
+                   *, sample_step: float | None = None) -> Rig:
+    """Link an unordered (J, 3) joint set inside a mesh into a bone tree.
+
+    The tree is the minimum spanning tree of the complete graph on the joints; the edge i-j costs
+    |ji - jj| * (1 + outside_penalty * fraction of the segment outside the body). The fraction is
+    measured at 8..64 midpoint samples per segment (one per `sample_step`, default 1/200 of the mesh
+    bounding-box diagonal), a sample being outside where |generalised winding number| < 0.5.
+
+    Root rule (when `root` is None; `root` is otherwise an index into the input `joints`): the
+    centre of the tree, i.e. the joint with the smallest eccentricity (largest distance along the
+    tree's bones to any other joint). Joints within 5% of the tree diameter of that minimum are
+    treated as tied and the one closest to the area-weighted surface centroid of the mesh wins, so
+    a biped roots at the hips / lower spine rather than at a joint halfway up an arm.
+
+    The returned Rig lists the joints in breadth-first order from the root (children of a joint by
+    ascending input index), so every parent precedes its children; names are "joint_0" (the root),
+    "joint_1", ... in that order. meta["source_index"][k] is the input index of rig joint k,
+    meta["outside_fraction"][k] the outside fraction of the bone from joint k's parent to joint k
+    (0 for the root), meta["root_rule"] a description of how the root was chosen.
+    An empty joint set gives an empty Rig (J = 0, which has no root); J = 1 gives a lone root.
+    """
+    p = _check_joints(joints)
+    v, f = _check_mesh(vertices, faces, need_faces=True)
+    try:
+        penalty = float(outside_penalty)
+    except (TypeError, ValueError):
+        raise PdtError(f"outside_penalty must be a number, got {outside_penalty!r}") from None
+    if not np.isfinite(penalty) or penalty < 0:
+        raise PdtError(f"outside_penalty must be finite and >= 0, got {outside_penalty!r}")
+    n = len(p)
+    if root is not None:
+        if isinstance(root, bool) or not isinstance(root, (int, np.integer)):
+            raise PdtError(f"root must be a joint index, got {root!r}")
+        if not 0 <= int(root) < n:
+            raise PdtError(f"root {root} is out of range for {n} joints")
+        root = int(root)
+    meta = {"source_index": np.arange(n, dtype=np.int64), "outside_fraction": np.zeros(n),
+            "root_rule": "given" if root is not None else ROOT_RULE}
+    if n == 0:
+        return Rig(names=[], joints=p, parents=np.zeros(0, dtype=np.int64), meta=meta)
+    if n == 1:
+        return Rig(names=["joint_0"], joints=p, parents=[-1], meta=meta)
+
+    diag = float(np.linalg.norm(np.ptp(np.vstack([v, p]), axis=0)))
+    step = float(sample_step) if sample_step is not None else diag / 200.0
+    if not np.isfinite(step) or step <= 0:
+        step = max(diag, 1e-12) / 200.0
+    ii, jj = np.triu_indices(n, k=1)
+    frac = _segment_outside_fraction(v, f, p, ii, jj, step)
+    length = np.linalg.norm(p[jj] - p[ii], axis=1)
+    cost = np.zeros((n, n))
+    cost[ii, jj] = cost[jj, ii] = length * (1.0 + penalty * frac)
+    fr = np.zeros((n, n))
+    fr[ii, jj] = fr[jj, ii] = frac
+
+    link = _prim(cost)
+    edges = [(int(c), int(link[c]), float(np.linalg.norm(p[c] - p[link[c]]))) for c in range(n) if link[c] >= 0]
+    if root is None:
+        dist = _tree_distances(n, edges)
+        ecc = dist.max(axis=1)
+        diameter = ecc.max()
+        tied = np.flatnonzero(ecc <= ecc.min() + 0.05 * diameter + 1e-12 * max(diag, 1.0))
+        centre = _surface_centroid(v, f)
+        dc = np.linalg.norm(p[tied] - centre, axis=1)
+        pick = np.lexsort((tied, ecc[tied], dc))[0]
+        root = int(tied[pick])
+
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for a, b, _ in edges:
+        adj[a].append(b)
+        adj[b].append(a)
+    order, parent_in = [root], {root: -1}
+    head = 0
+    while head < len(order):
+        u = order[head]
+        head += 1
+        for w in sorted(adj[u]):
+            if w not in parent_in:
+                parent_in[w] = u
+                order.append(w)
+    order = np.asarray(order, dtype=np.int64)
+    pos = np.empty(n, dtype=np.int64)
+    pos[order] = np.arange(n)
+    parents = np.array([-1 if parent_in[int(o)] < 0 else pos[parent_in[int(o)]] for o in order], dtype=np.int64)
+    meta["source_index"] = order
+    meta["outside_fraction"] = np.array([0.0 if parent_in[int(o)] < 0 else fr[o, parent_in[int(o)]] for o in order])
+    rig = Rig(names=[f"joint_{k}" for k in range(n)], joints=p[order], parents=parents, meta=meta)
+    rig.validate_tree()
+    return rig
+
+
+# ----------------------------------------------------------------------------- skin weights
+
+
+def _laplacian_and_mass(v: np.ndarray, f: np.ndarray, cot_max: float = 1e3):
+    """(-L, m): the cotangent stiffness matrix (symmetric positive semi-definite) and barycentric
+    lumped masses (area / 3 per incident triangle).
+
+    Cotangents are clamped to [0, cot_max]: degenerate (zero-area) triangles give 0 / huge values
+    otherwise, and non-negative edge weights make -L + diag(M H) an M-matrix (heat weights stay in
+    [0, 1]). Works face by face, so non-manifold and multi-component meshes are fine."""
+    from scipy.sparse import coo_matrix
+
+    nv = len(v)
+    tri = v[f]
+    rows, cols, vals = [], [], []
+    for k in range(3):
+        i, j, l = k, (k + 1) % 3, (k + 2) % 3
+        e1 = tri[:, j] - tri[:, i]
+        e2 = tri[:, l] - tri[:, i]
+        dot = np.einsum("ij,ij->i", e1, e2)
+        cr = np.linalg.norm(np.cross(e1, e2), axis=1)
+        floor = 1e-12 * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) + 1e-300
+        cot = np.clip(np.nan_to_num(dot / np.maximum(cr, floor)), 0.0, cot_max)
+        w = 0.5 * cot
+        a, b = f[:, j], f[:, l]
+        rows += [a, b, a, b]
+        cols += [b, a, a, b]
+        vals += [-w, -w, w, w]
+    K = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nv, nv)).tocsc()
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    m = np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=nv)
+    pos = m[m > 0]
+    m = np.maximum(m, 1e-8 * (pos.mean() if len(pos) else 1.0))
+    return K, m
+
+
+def _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candidates):
+    """(N, B) per-bone weights for the vertices of a mesh whose vertices all lie on faces."""
+    from scipy.sparse.linalg import splu
+    from scipy.sparse import diags
+
+    n, nb = len(v), len(a)
+    diag = float(np.linalg.norm(np.ptp(np.vstack([v, a, b]), axis=0)))
+    eps = 1e-6 * max(diag, 1e-12)
+    cand, cdist = _nearest_bones(v, a, b, n_candidates)
+    k = cand.shape[1]
+    vis = np.zeros((n, k), dtype=bool)
+    if method == "distance":
+        for r in range(k):
+            c, _ = _closest_on_segments(v, a[cand[:, r]], b[cand[:, r]])
+            vis[:, r] = _visible(v, f, v, c, vis_samples)
+    else:  # heat: only as far down the candidate list as the nearest visible bone (plus exact ties)
+        found = np.full(n, np.inf)
+        for r in range(k):
+            test = np.flatnonzero(~np.isfinite(found) | (cdist[:, r] <= found * (1 + 1e-4) + 1e-12 * diag))
+            if len(test) == 0:
+                break
+            c, _ = _closest_on_segments(v[test], a[cand[test, r]], b[cand[test, r]])
+            ok = _visible(v, f, v[test], c, vis_samples)
+            vis[test, r] = ok
+            newly = test[ok & ~np.isfinite(found[test])]
+            found[newly] = cdist[newly, r]
+    none = ~vis.any(axis=1)
+    vis[none, 0] = True  # fallback: the nearest bone, visible or not
+    if method == "heat":
+        # nearest visible bone (ties within 1e-4 relative share the heat source equally)
+        dstar = np.where(vis, cdist, np.inf).min(axis=1)
+        sel = vis & (cdist <= dstar[:, None] * (1 + 1e-4) + 1e-12 * diag)
+    else:
+        sel = vis
+    rows = np.repeat(np.arange(n), k)[sel.ravel()]
+    bones = cand.ravel()[sel.ravel()]
+    if method == "distance":
+        inv = 1.0 / np.maximum(cdist, eps) ** 2
+        val = inv.ravel()[sel.ravel()]
+        out = np.zeros((n, nb))
+        np.add.at(out, (rows, bones), val)
+        return out / out.sum(axis=1, keepdims=True)
+
+    share = 1.0 / sel.sum(axis=1)
+    P = np.zeros((n, nb))
+    np.add.at(P, (rows, bones), share[rows])
+    h = heat_constant / np.maximum(dstar, eps) ** 2
+    K, m = _laplacian_and_mass(v, f)
+    mh = m * h
+    A = (K + diags(mh)).tocsc()
+    lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    W = lu.solve(mh[:, None] * P)
+    W = np.clip(np.nan_to_num(W), 0.0, None)
+    s = W.sum(axis=1, keepdims=True)
+    bad = s[:, 0] <= 0
+    W[bad] = P[bad]
+    s[bad] = 1.0
+    return W / s
+
+
+def _bone_weights(v, f, a, b, method, heat_constant, vis_samples, n_candidates, max_vertices):
+    """Per-bone weights; meshes above max_vertices go through a QEM proxy and barycentric transfer."""
+    if len(v) <= max_vertices:
+        return _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candidates)
+    import igl
+
+    from pdt.geometry.qem import qem
+
+    proxy = qem(v, f, target_faces=2 * max_vertices)
+    pv, pf = proxy.vertices, proxy.faces
+    pv_used = np.zeros(len(pv), dtype=bool)
+    pv_used[pf.ravel()] = True
+    Wp = np.zeros((len(pv), len(a)))
+    keep = np.flatnonzero(pv_used)
+    remap = np.full(len(pv), -1, dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    Wp[keep] = _bone_weights_direct(pv[keep], remap[pf], a, b, method, heat_constant, vis_samples, n_candidates)
+    tree = igl.AABB()
+    tree.init(pv, pf)
+    out = np.empty((len(v), len(a)))
+    step = 200_000
+    for s in range(0, len(v), step):
+        q = v[s:s + step]
+        _, fi, cp = tree.squared_distance(pv, pf, q)
+        fi = np.asarray(fi, dtype=np.int64).reshape(-1)
+        tri = pf[fi]
+        bc = np.asarray(igl.barycentric_coordinates(np.ascontiguousarray(cp), np.ascontiguousarray(pv[tri[:, 0]]),
+                                                    np.ascontiguousarray(pv[tri[:, 1]]),
+                                                    np.ascontiguousarray(pv[tri[:, 2]])))
+        bc = np.clip(np.nan_to_num(bc, nan=1.0 / 3.0), 0.0, None)
+        bc /= np.maximum(bc.sum(axis=1, keepdims=True), 1e-300)
+        out[s:s + step] = np.einsum("nk,nkb->nb", bc, Wp[tri])
+    return out
+
+
+def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertices: int = 50_000,
+                 heat_constant: float = 1.0, min_weight: float = 1e-4, visibility_samples: int = 8,
+                 candidates: int = 6) -> np.ndarray:
+    """(V, J) float64 skin weights, non-negative, rows summing to 1.
+
+    method "heat" (Pinocchio's bone heat): for every bone b solve (-L + M H) w_b = M H p_b, i.e.
+    (-M^-1 L + H) w_b = H p_b, with L the cotangent Laplacian (cotangents clamped to [0, 1e3]), M the
+    lumped barycentric mass matrix, H_ii = heat_constant / d_i^2, d_i the distance from vertex i to
+    its nearest *visible* bone and p_b(i) = 1 where that bone is b (bones tied within 1e-4 share it).
+    A bone is visible from a vertex when the segment to its closest point on the bone stays inside
+    the body (`visibility_samples` winding-number tests); only the `candidates` nearest bones are
+    tried, and a vertex that sees none of them uses its nearest bone (so every vertex carries a heat
+    source: disconnected parts and parts with no bone inside still get weights). The matrix is
+    factorised once (SuperLU) and solved for all bones.
+    method "distance": inverse squared distance to each visible candidate bone, normalised (the
+    nearest bone alone when none is visible); a baseline for comparison.
+
+    Bone weights then go to the bone's parent joint (module docstring): leaf joints get 0 and a
+    one-joint rig gives all weight to the root. Vertices on no face get their nearest bone outright;
+    faces with repeated indices are ignored. Meshes with more than `max_vertices` face vertices are
+    solved on a QEM proxy (~2 * max_vertices faces) and transferred by barycentric interpolation at
+    the closest proxy point. Finally weights below `min_weight` are zeroed and rows renormalised.
+    The rig is not modified (set rig.weights / rig.deforming yourself).
+    """
+    if method not in ("heat", "distance"):
+        raise PdtError(f"skin weight method must be 'heat' or 'distance', got {method!r}")
+    if not isinstance(rig, Rig):
+        raise PdtError("skin_weights needs a Rig")
+    v, f = _check_mesh(vertices, faces, need_faces=False)
+    nj = len(rig.joints)
+    if nj == 0:
+        raise PdtError("skin_weights: the rig has no joints")
+    rig.validate_tree()
+    for name, val, lo in (("max_vertices", max_vertices, 4), ("visibility_samples", visibility_samples, 1),
+                          ("candidates", candidates, 1)):
+        if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
+            raise PdtError(f"skin_weights: {name} must be an integer >= {lo}, got {val!r}")
+    if not (np.isfinite(heat_constant) and heat_constant > 0):
+        raise PdtError(f"skin_weights: heat_constant must be > 0, got {heat_constant!r}")
+    if not (np.isfinite(min_weight) and 0 <= min_weight < 1):
+        raise PdtError(f"skin_weights: min_weight must be in [0, 1), got {min_weight!r}")
+    nv = len(v)
+    if nj == 1:
+        return np.ones((nv, 1))
+
+    bones = rig.bones
+    a, b = rig.joints[bones[:, 0]], rig.joints[bones[:, 1]]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    used = np.zeros(nv, dtype=bool)
+    used[f.ravel()] = True
+    Wb = np.zeros((nv, len(bones)))
+    iso = np.flatnonzero(~used)
+    if len(iso):
+        near, _ = _nearest_bones(v[iso], a, b, 1)
+        Wb[iso, near[:, 0]] = 1.0
+    idx = np.flatnonzero(used)
+    if len(idx):
+        remap = np.full(nv, -1, dtype=np.int64)
+        remap[idx] = np.arange(len(idx))
+        Wb[idx] = _bone_weights(v[idx], remap[f], a, b, method, float(heat_constant), int(visibility_samples),
+                                int(candidates), int(max_vertices))
+    W = np.zeros((nv, nj))
+    for k, parent in enumerate(bones[:, 0]):
+        W[:, parent] += Wb[:, k]
+    W[W < min_weight] = 0.0
+    s = W.sum(axis=1, keepdims=True)
+    empty = s[:, 0] <= 0
+    if empty.any():  # cannot happen for min_weight < 1 / bones; kept as a guard
+        W[empty, bones[np.argmax(Wb[empty], axis=1), 0]] = 1.0
+        s[empty] = 1.0
+    return W / s
+
+
+# ----------------------------------------------------------------------------- posing
+
+
+def _world_transforms(rig: Rig, rotations: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint affine maps x -> A x + t: each joint's rotation about its rest position, composed
+    after its parent's map (parents first)."""
+    nj = len(rig.joints)
+    local = np.tile(np.eye(3), (nj, 1, 1))
+    for key, R in (rotations or {}).items():
+        if isinstance(key, bool) or not isinstance(key, (int, np.integer)) or not 0 <= int(key) < nj:
+            raise PdtError(f"rotation key {key!r} is not a joint index in [0, {nj})")
+        R = np.asarray(R, dtype=np.float64)
+        if R.shape != (3, 3) or not np.isfinite(R).all():
+            raise PdtError(f"rotation for joint {key} must be a finite 3x3 matrix, got shape {R.shape}")
+        if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or np.linalg.det(R) <= 0:
+            raise PdtError(f"rotation for joint {key} is not a proper rotation matrix")
+        local[int(key)] = R
+    rig.validate_tree()
+    depth = np.zeros(nj, dtype=np.int64)
+    for j in range(nj):
+        k = j
+        while rig.parents[k] >= 0:
+            depth[j] += 1
+            k = rig.parents[k]
+    A = np.zeros((nj, 3, 3))
+    t = np.zeros((nj, 3))
+    for j in np.argsort(depth, kind="stable"):
+        pj = rig.joints[j]
+        Rl, tl = local[j], pj - local[j] @ pj
+        par = rig.parents[j]
+        if par < 0:
+            A[j], t[j] = Rl, tl
+        else:
+            A[j], t[j] = A[par] @ Rl, A[par] @ tl + t[par]
+    return A, t
+
+
+def linear_blend_skinning(vertices, rig: Rig, weights=None, rotations: dict | None = None) -> np.ndarray:
+    """Pose the rest-pose mesh: (V, 3) sum_j w_ij (A_j x_i + t_j).
+
+    rotations maps a joint index to a 3x3 rotation about that joint's rest position, expressed in
+    world (rest) coordinates; a joint's map is its own rotation followed by its parent's map, so
+    rotating a joint carries its whole subtree. weights (V, J) defaults to rig.weights.
+    """
+    v, _ = _check_mesh(vertices, None, need_faces=False)
+    if not isinstance(rig, Rig):
+        raise PdtError("linear_blend_skinning needs a Rig")
+    w = rig.weights if weights is None else weights
+    if w is None:
+        raise PdtError("linear_blend_skinning: no skin weights given and the rig has none")
+    w = np.asarray(w, dtype=np.float64)
+    if w.shape != (len(v), len(rig.joints)):
+        raise PdtError(f"skin weights must have shape {(len(v), len(rig.joints))}, got {w.shape}")
+    if not np.isfinite(w).all():
+        raise PdtError("skin weights contain NaN or infinite values")
+    A, t = _world_transforms(rig, rotations)
+    out = np.zeros_like(v)
+    for j in np.flatnonzero(np.abs(w).sum(axis=0) > 0):
+        out += w[:, j:j + 1] * (v @ A[j].T + t[j])
+    return out
