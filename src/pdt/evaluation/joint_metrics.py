@@ -5,9 +5,11 @@ Conventions (write them into every report; see `CONVENTIONS`):
   stores duplicated roots; merge_tol = 0.0025 in the unit-box frame). Predicted joints are used as
   given. All distances are Euclidean, in the frame the joints are given in (the unit box).
 - CD-J2J = (mean_p min_g |p - g| + mean_g min_p |p - g|) / 2: the AVERAGE of the two directed
-  means, as in RigNet's evaluation (its `chamfer_dist` halves the sum) and the paper's "average
-  bi-directional distance". Note that the point-cloud CD of `metrics.chamfer` is the SUM of the two
-  directed means (twice this value for the same sets). Both directed terms are also returned.
+  means. This is how RigNet's evaluation code computes its Chamfer distances (as we recall it: the
+  sum of the two directed means, halved; not re-checked against its source here) and reads as the
+  paper's "average bi-directional distance". Note that the point-cloud CD of `metrics.chamfer` is
+  the SUM of the two directed means (twice this value for the same sets); both directed terms are
+  returned, so either convention can be reported.
 - Matching: one-to-one Hungarian assignment (scipy's linear_sum_assignment) minimising the total
   Euclidean distance between predicted and ground-truth joints (min(P, G) pairs); a matched pair
   with distance <= tolerance (0.1) is a hit. precision = hits / P, recall = hits / G,
@@ -20,8 +22,10 @@ Conventions (write them into every report; see `CONVENTIONS`):
   B to A) / 2. CD-B2B = (mean over the bone curves of A of the distance to the nearest bone segment
   of B + the same from B to A) / 2, where "mean over the bone curves" is the length-weighted mean,
   computed by the midpoint rule on sub-segments no longer than `step` (0.005) with the exact
-  point-to-segment distance on the other side. RigNet's B2B samples the bones at a fixed spacing
-  (0.01) and averages the samples equally; with a dense step the two agree to O(step^2).
+  point-to-segment distance on the other side. RigNet's B2B samples points along the bones at a
+  fixed spacing and averages over the samples with equal weights (to our recollection of its code);
+  that is the same length-weighted mean up to the sampling error, which the midpoint rule keeps at
+  O(step^2).
   A skeleton with no bone (or no joint) gives inf for the terms that need its bones.
 """
 from __future__ import annotations

@@ -5,12 +5,12 @@ Every reader checks what it reads and raises `PdtError` (one line, naming the fi
 problem) for a file it cannot use; every writer goes through `atomic_write`.
 
 glTF is parsed here by hand (JSON chunk + BIN chunk, accessors, node graph) rather than via
-trimesh: trimesh's glTF loader flattens the scene and applies node transforms, drops the skin
-(no inverse bind matrices, no JOINTS_0 / WEIGHTS_0 mapping to skin joints) and merges
-primitives, and pygltflib is not a dependency and would only give us the JSON, not the typed
-arrays. The subset we need (binary/embedded buffers, strided accessors, normalised integer
-weights, TRS/matrix nodes) is small; sparse accessors and external extensions
-(Draco, meshopt) are rejected with a clear error.
+trimesh: trimesh 5.2 loads a skinned .glb as plain geometry (one per primitive, node
+transforms applied) and exposes neither the skins, the inverse bind matrices nor the
+JOINTS_0 / WEIGHTS_0 attributes; pygltflib is not a dependency and would only give us the
+JSON, not typed arrays. The subset we need (GLB and .gltf with data-uri or external buffers,
+strided accessors, normalised integer weights, TRS/matrix nodes) is small; sparse accessors
+and compressed geometry (Draco, meshopt) are rejected with a clear error.
 """
 
 from __future__ import annotations
@@ -261,6 +261,7 @@ _CHUNK_JSON = 0x4E4F534A
 _CHUNK_BIN = 0x004E4942
 _COMPONENT = {5120: "i1", 5121: "u1", 5122: "i2", 5123: "u2", 5125: "u4", 5126: "f4"}
 _NCOMP = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_UNSUPPORTED_EXTENSIONS = {"KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_meshopt_compression"}
 _NORM_DIV = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 
 
@@ -289,8 +290,8 @@ class _Gltf:
         version = str(self.json.get("asset", {}).get("version", ""))
         if not version.startswith("2"):
             raise PdtError(f"{path}: glTF version {version or '(missing)'} is not 2.x")
-        required = set(self.json.get("extensionsRequired", []))
-        if required:
+        required = set(self.json.get("extensionsRequired", [])) & _UNSUPPORTED_EXTENSIONS
+        if required:  # compressed geometry; material extensions do not matter here
             raise PdtError(f"{path}: requires unsupported glTF extensions {sorted(required)}")
         self.buffers = [self._load_buffer(i, b, bin_chunk) for i, b in enumerate(self.json.get("buffers", []))]
         self._cache: dict[int, np.ndarray] = {}
@@ -494,13 +495,17 @@ def read_gltf_skin(
     With `align_skins`, primitives of a second skin whose inverse bind matrices differ from the
     reference ones are moved into the reference bind space by linear blend skinning
     (sum_j w_j inv(IBM_ref_j) IBM_s_j v); the default keeps them as stored, like the oracle files.
-    With `weld`, vertices closer than `weld_tol` * (largest bounding-box side) are merged
-    (connected components, first-occurrence order, mean position, mean weights), faces relabelled
-    and faces that became degenerate dropped; this is how the `_bind.obj` oracle files were made.
+    With `weld`, vertices falling in the same cell of a grid of spacing `weld_tol` * (largest
+    bounding-box side) are merged (key = round(v / spacing); merged vertices in the
+    lexicographic order of their keys, at their first member's position, with mean weights),
+    faces relabelled and faces that became degenerate dropped; this reproduces the `_bind.obj`
+    oracle files exactly, vertex order included. `weld=False` keeps every stored vertex.
 
     Weights: JOINTS_n / WEIGHTS_n (every set present; normalised integer weights allowed) summed
-    into a (V, J) matrix, rows renormalised to 1. `deforming` = the joint has some non-zero weight.
-    `rig.meta` holds "source", "nodes" (the joint node indices) and "skins".
+    into a (V, J) matrix, rows renormalised to 1 (assimp-converted files store sums of 0.86-1).
+    NaN weights, which real assets contain, count as 0; a vertex with nothing else keeps a zero
+    row. `deforming` = the joint has some non-zero weight. `rig.meta` holds "source", "nodes"
+    (the joint node indices), "skins" (the skins used) and "nan_weights" (vertices with NaN).
 
     Raises PdtError for a missing, truncated or malformed file, no skin, a skin joint index or
     accessor out of range, sparse accessors, non-triangle primitives, and non-finite values.
@@ -703,3 +708,612 @@ def _weld(vertices, faces, weights, rel_tol):
     f = labels[faces]
     good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
     return vertices[first], f[good], w
+
+
+# =============================================================================================
+# glTF 2.0: writing a skinned mesh
+
+
+def write_glb(
+    path: str | os.PathLike,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    rig: Rig,
+    normals: bool = True,
+) -> Path:
+    """Write a skinned mesh and its armature as a binary glTF 2.0 (.glb), atomically.
+
+    Layout: node 0 "Armature" (identity) holds the joint roots and the mesh node; nodes 1..J
+    are the joints (name = joint name, translation = joint - parent joint, identity rotation,
+    so every joint's world bind matrix is a pure translation); node J+1 holds the mesh and
+    references the skin. The skin lists the joint nodes in rig order, with inverseBindMatrices
+    = inverse(world bind matrix); its `skeleton` is the root joint when the rig has one root
+    and omitted otherwise (several roots are written as they are, no fake joint added).
+    The mesh has POSITION (float32, with min/max), NORMAL (area-weighted vertex normals,
+    unless `normals` is False), JOINTS_0 (UNSIGNED_SHORT) and WEIGHTS_0 (FLOAT) with each
+    vertex's 4 largest weights renormalised to sum 1, and uint32 indices. Chunks and buffer
+    views are 4-byte aligned.
+
+    `rig.weights` must be (V, J) for the V vertices; a vertex without any weight is bound to
+    its nearest joint with weight 1.
+    """
+    path = Path(path)
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) == 0:
+        raise PdtError(f"{path}: vertices must be a non-empty (V, 3) array, got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise PdtError(f"{path}: faces must be a non-empty (F, 3) array, got {f.shape}")
+    if not np.isfinite(v).all():
+        raise PdtError(f"{path}: refusing to write NaN or infinite vertices")
+    if f.min() < 0 or f.max() >= len(v):
+        raise PdtError(f"{path}: face indices out of range for {len(v)} vertices")
+    nj = len(rig.names)
+    if nj == 0:
+        raise PdtError(f"{path}: the rig has no joints")
+    if nj > 65535:
+        raise PdtError(f"{path}: {nj} joints do not fit UNSIGNED_SHORT joint indices")
+    if rig.weights is None:
+        raise PdtError(f"{path}: the rig has no skin weights; a skinned glTF needs them")
+    if rig.weights.shape[0] != len(v):
+        raise PdtError(f"{path}: the rig has weights for {rig.weights.shape[0]} vertices, the mesh has {len(v)}")
+    if _cycle_member(rig.parents) is not None or not (rig.parents < 0).any():
+        raise PdtError(f"{path}: the rig's hierarchy has a cycle")
+    joint_idx, joint_w = _top4(v, rig.joints, _checked_weights(path, rig))
+
+    roots = [int(r) for r in np.flatnonzero(rig.parents < 0)]
+    mesh_node = nj + 1
+    nodes = [{"name": "Armature", "children": [r + 1 for r in roots] + [mesh_node]}]
+    for k in range(nj):
+        p = int(rig.parents[k])
+        t = rig.joints[k] - (rig.joints[p] if p >= 0 else 0.0)
+        node = {"name": rig.names[k], "translation": [float(x) for x in t]}
+        kids = [int(c) + 1 for c in np.flatnonzero(rig.parents == k)]
+        if kids:
+            node["children"] = kids
+        nodes.append(node)
+    nodes.append({"name": "Mesh", "mesh": 0, "skin": 0})
+
+    ibm = np.tile(np.eye(4), (nj, 1, 1))
+    ibm[:, :3, 3] = -rig.joints
+    pos32 = v.astype(np.float32)
+    blobs = [
+        ("POSITION", pos32, 5126, "VEC3", 34962),
+        ("NORMAL", _vertex_normals(v, f).astype(np.float32), 5126, "VEC3", 34962) if normals else None,
+        ("JOINTS_0", joint_idx.astype("<u2"), 5123, "VEC4", 34962),
+        ("WEIGHTS_0", joint_w.astype("<f4"), 5126, "VEC4", 34962),
+        ("indices", f.astype("<u4").reshape(-1, 1), 5125, "SCALAR", 34963),
+        ("ibm", ibm.transpose(0, 2, 1).reshape(nj, 16).astype("<f4"), 5126, "MAT4", None),
+    ]
+    bin_parts, views, accessors, attrs = [], [], [], {}
+    offset = 0
+    for item in blobs:
+        if item is None:
+            continue
+        key, arr, ctype, typ, target = item
+        data = np.ascontiguousarray(arr).tobytes()
+        view = {"buffer": 0, "byteOffset": offset, "byteLength": len(data)}
+        if target is not None:
+            view["target"] = target
+        views.append(view)
+        acc = {"bufferView": len(views) - 1, "componentType": ctype, "count": int(arr.shape[0]), "type": typ}
+        if key == "POSITION":
+            acc["min"] = [float(x) for x in pos32.min(axis=0)]
+            acc["max"] = [float(x) for x in pos32.max(axis=0)]
+        accessors.append(acc)
+        attrs[key] = len(accessors) - 1
+        pad = (-len(data)) % 4
+        bin_parts.append(data + b"\0" * pad)
+        offset += len(data) + pad
+    binary = b"".join(bin_parts)
+    skin = {"joints": list(range(1, nj + 1)), "inverseBindMatrices": attrs["ibm"]}
+    if len(roots) == 1:
+        skin["skeleton"] = roots[0] + 1
+    prim_attrs = {k: attrs[k] for k in ("POSITION", "NORMAL", "JOINTS_0", "WEIGHTS_0") if k in attrs}
+    doc = {
+        "asset": {"version": "2.0", "generator": "pdt"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": nodes,
+        "meshes": [{"name": "Mesh", "primitives": [{"attributes": prim_attrs, "indices": attrs["indices"], "mode": 4}]}],
+        "skins": [skin],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(binary)}],
+    }
+    js = json.dumps(doc, separators=(",", ":")).encode("utf-8")
+    js += b" " * ((-len(js)) % 4)
+    total = 12 + 8 + len(js) + 8 + len(binary)
+    out = b"".join([
+        struct.pack("<4sII", _GLB_MAGIC, 2, total),
+        struct.pack("<II", len(js), _CHUNK_JSON), js,
+        struct.pack("<II", len(binary), _CHUNK_BIN), binary,
+    ])
+    return atomic_write(path, lambda tmp: tmp.write_bytes(out))
+
+
+def _top4(vertices: np.ndarray, joints: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each vertex's 4 largest weights (indices (V, 4), weights (V, 4) summing to 1)."""
+    v, j = weights.shape
+    w = weights
+    if j < 4:
+        w = np.pad(w, ((0, 0), (0, 4 - j)))
+    idx = np.argsort(-w, axis=1, kind="stable")[:, :4]
+    top = np.take_along_axis(w, idx, axis=1)
+    s = top.sum(axis=1)
+    empty = s <= 0
+    if empty.any():  # bind weightless vertices to their nearest joint
+        from scipy.spatial import cKDTree
+
+        _, near = cKDTree(joints).query(vertices[empty])
+        idx[empty] = 0
+        idx[empty, 0] = near
+        top[empty] = 0.0
+        top[empty, 0] = 1.0
+        s = top.sum(axis=1)
+    top = top / s[:, None]
+    idx = np.where(top > 0, idx, 0)  # unused slots: joint 0, weight 0
+    return idx, top
+
+
+def _vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # area-weighted
+    n = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(n, f[:, k], fn)
+    length = np.linalg.norm(n, axis=1)
+    bad = length <= 1e-30
+    n[bad] = (0.0, 0.0, 1.0)
+    length[bad] = 1.0
+    return n / length[:, None]
+
+
+# =============================================================================================
+# glTF 2.0: validation
+
+
+def validate_glb(path: str | os.PathLike, strict_bind: bool = True) -> list[str]:
+    """Check a .glb's structure; return a list of problems (empty = valid).
+
+    Checks: GLB header (magic, version 2, length = file size), chunk headers, lengths and
+    4-byte alignment (JSON first, BIN second), JSON parse, asset version; buffers and buffer
+    views within bounds; accessors (component type, type, count, offset alignment, elements
+    within their view, no sparse); POSITION min/max present and matching; mesh primitives
+    (attribute types, equal counts, triangle indices in range); nodes (indices, one parent
+    each, no cycles); skins (joint nodes, inverseBindMatrices MAT4 float with one matrix per
+    joint); JOINTS_n < joint count of the node's skin, WEIGHTS_n summing to 1 within 1e-3;
+    and inverse bind matrices inverting the joints' world transforms in the file's default
+    pose: world(joint) @ IBM = identity, as write_glb writes, or with `strict_bind=False` the
+    same matrix for every joint (bind pose = default pose, mesh in any frame). glTF itself does
+    not require either; artist files (x100 mesh scale, animated default pose) fail the strict
+    check, and assimp-converted ones also have weights that do not sum to 1.
+    """
+    path = Path(path)
+    problems: list[str] = []
+    if not path.is_file():
+        return [f"{path}: file not found"]
+    data = path.read_bytes()
+    if len(data) < 12:
+        return [f"header: file has {len(data)} bytes, a GLB header needs 12"]
+    magic, version, length = struct.unpack_from("<4sII", data, 0)
+    if magic != _GLB_MAGIC:
+        return [f"header: magic {magic!r} is not b'glTF'"]
+    if version != 2:
+        problems.append(f"header: container version {version}, expected 2")
+    if length != len(data):
+        problems.append(f"header: length field {length} != file size {len(data)}")
+    chunks, pos = [], 12
+    while pos < len(data):
+        if pos + 8 > len(data):
+            problems.append(f"chunk at byte {pos}: truncated chunk header")
+            break
+        clen, ctype = struct.unpack_from("<II", data, pos)
+        if pos + 8 + clen > len(data):
+            problems.append(f"chunk {len(chunks)}: length {clen} runs past the end of the file")
+            break
+        if clen % 4:
+            problems.append(f"chunk {len(chunks)}: length {clen} is not a multiple of 4")
+        chunks.append((ctype, data[pos + 8 : pos + 8 + clen]))
+        pos += 8 + clen
+    if not chunks or chunks[0][0] != _CHUNK_JSON:
+        problems.append("chunk 0: missing or not a JSON chunk")
+        return problems
+    if len(chunks) > 1 and chunks[1][0] != _CHUNK_BIN:
+        problems.append("chunk 1: not a BIN chunk")
+    try:
+        doc = json.loads(chunks[0][1].decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as exc:
+        problems.append(f"JSON chunk does not parse: {exc}")
+        return problems
+    if not isinstance(doc, dict):
+        return problems + ["JSON chunk is not an object"]
+    if str(doc.get("asset", {}).get("version", "")) != "2.0":
+        problems.append(f"asset.version is {doc.get('asset', {}).get('version')!r}, expected '2.0'")
+    binary = chunks[1][1] if len(chunks) > 1 and chunks[1][0] == _CHUNK_BIN else None
+    problems += _validate_doc(doc, binary, strict_bind)
+    return problems
+
+
+def _validate_doc(doc: dict, binary: bytes | None, strict_bind: bool) -> list[str]:
+    out: list[str] = []
+    buffers = doc.get("buffers", [])
+    buf_len = []
+    for i, b in enumerate(buffers):
+        n = b.get("byteLength")
+        if not isinstance(n, int) or n < 0:
+            out.append(f"buffers[{i}]: bad byteLength {n!r}")
+            n = 0
+        if "uri" not in b:
+            if i != 0 or binary is None:
+                out.append(f"buffers[{i}]: no uri and no BIN chunk to refer to")
+            elif n > len(binary):
+                out.append(f"buffers[{i}]: byteLength {n} exceeds the BIN chunk ({len(binary)} bytes)")
+            elif len(binary) - n >= 4:
+                out.append(f"buffers[{i}]: BIN chunk has {len(binary) - n} bytes beyond byteLength {n}")
+        buf_len.append(n)
+    views = doc.get("bufferViews", [])
+    for i, bv in enumerate(views):
+        b, off, n = bv.get("buffer"), bv.get("byteOffset", 0), bv.get("byteLength")
+        if not isinstance(b, int) or not 0 <= b < len(buffers):
+            out.append(f"bufferViews[{i}]: buffer {b!r} does not exist")
+        elif not isinstance(n, int) or n < 0 or off < 0 or off + n > buf_len[b]:
+            out.append(f"bufferViews[{i}]: bytes [{off}, {off}+{n}) outside buffer {b} ({buf_len[b]} bytes)")
+        if off % 4:
+            out.append(f"bufferViews[{i}]: byteOffset {off} is not 4-byte aligned")
+        st = bv.get("byteStride")
+        if st is not None and (not isinstance(st, int) or st < 4 or st > 252 or st % 4):
+            out.append(f"bufferViews[{i}]: byteStride {st!r} is not a multiple of 4 in [4, 252]")
+    arrays: dict[int, np.ndarray] = {}
+    accessors = doc.get("accessors", [])
+    for i, a in enumerate(accessors):
+        ct, typ, count = a.get("componentType"), a.get("type"), a.get("count")
+        where = f"accessors[{i}]"
+        if ct not in _COMPONENT:
+            out.append(f"{where}: componentType {ct!r} is not a glTF component type")
+            continue
+        if typ not in _NCOMP:
+            out.append(f"{where}: type {typ!r} is not a glTF accessor type")
+            continue
+        if not isinstance(count, int) or count < 1:
+            out.append(f"{where}: count {count!r} must be a positive integer")
+            continue
+        if "sparse" in a:
+            out.append(f"{where}: sparse accessors are not supported")
+            continue
+        if "bufferView" not in a:
+            continue
+        vi = a["bufferView"]
+        if not isinstance(vi, int) or not 0 <= vi < len(views):
+            out.append(f"{where}: bufferView {vi!r} does not exist")
+            continue
+        bv = views[vi]
+        dt = np.dtype(_COMPONENT[ct]).newbyteorder("<")
+        n = _NCOMP[typ]
+        elem = dt.itemsize * n
+        stride = bv.get("byteStride") or elem
+        off = a.get("byteOffset", 0)
+        if (bv.get("byteOffset", 0) + off) % dt.itemsize:
+            out.append(f"{where}: data offset is not aligned to its {dt.itemsize}-byte components")
+            continue
+        if off + stride * (count - 1) + elem > bv.get("byteLength", 0):
+            out.append(f"{where}: {count} elements of {elem} bytes (stride {stride}) run past bufferView {vi}")
+            continue
+        b = bv.get("buffer")
+        if not isinstance(b, int) or not 0 <= b < len(buffers) or "uri" in buffers[b] or binary is None:
+            continue  # external buffers are not read
+        start = bv.get("byteOffset", 0) + off
+        if start + stride * (count - 1) + elem > min(buf_len[b], len(binary)):
+            out.append(f"{where}: data runs past the end of buffer {b}")
+            continue
+        arr = np.ndarray((count, n), dtype=dt, buffer=binary, offset=start, strides=(stride, dt.itemsize))
+        if a.get("normalized") and ct in _NORM_DIV:
+            arr = np.maximum(arr.astype(np.float64) / _NORM_DIV[ct], -1.0)
+        arrays[i] = arr.astype(np.float64) if ct == 5126 or a.get("normalized") else arr.astype(np.int64)
+        if ct == 5126 and not np.isfinite(arrays[i]).all():
+            out.append(f"{where}: holds NaN or infinite values")
+
+    def acc(i, what, types, ctypes) -> np.ndarray | None:
+        if not isinstance(i, int) or not 0 <= i < len(accessors):
+            out.append(f"{what}: accessor {i!r} does not exist")
+            return None
+        a = accessors[i]
+        if a.get("type") not in types or a.get("componentType") not in ctypes:
+            out.append(f"{what}: accessor {i} is {a.get('type')}/{a.get('componentType')}, "
+                       f"expected {'/'.join(types)} of {sorted(ctypes)}")
+            return None
+        return arrays.get(i)
+
+    nodes = doc.get("nodes", [])
+    parent = np.full(len(nodes), -1, dtype=np.int64)
+    for i, nd in enumerate(nodes):
+        for c in nd.get("children", []):
+            if not isinstance(c, int) or not 0 <= c < len(nodes):
+                out.append(f"nodes[{i}]: child {c!r} does not exist")
+            elif parent[c] >= 0:
+                out.append(f"nodes[{c}]: has two parents ({parent[c]} and {i})")
+            else:
+                parent[c] = i
+        for key, coll in (("mesh", "meshes"), ("skin", "skins")):
+            if key in nd and not (isinstance(nd[key], int) and 0 <= nd[key] < len(doc.get(coll, []))):
+                out.append(f"nodes[{i}]: {key} {nd[key]!r} does not exist")
+    if _cycle_member(parent) is not None:
+        out.append("nodes: the node hierarchy has a cycle")
+        parent[:] = -1
+    for s, scene in enumerate(doc.get("scenes", [])):
+        for r in scene.get("nodes", []):
+            if not isinstance(r, int) or not 0 <= r < len(nodes):
+                out.append(f"scenes[{s}]: node {r!r} does not exist")
+            elif parent[r] >= 0:
+                out.append(f"scenes[{s}]: root node {r} has a parent")
+    world = _world_matrices(nodes, parent) if nodes else []
+
+    skins = doc.get("skins", [])
+    skin_ok = []
+    for s, skin in enumerate(skins):
+        jn = skin.get("joints", [])
+        good = bool(jn) and all(isinstance(n, int) and 0 <= n < len(nodes) for n in jn)
+        if not good:
+            out.append(f"skins[{s}]: joints must be a non-empty list of existing nodes")
+        elif len(set(jn)) != len(jn):
+            out.append(f"skins[{s}]: lists a joint twice")
+        if "skeleton" in skin and not (isinstance(skin["skeleton"], int) and 0 <= skin["skeleton"] < len(nodes)):
+            out.append(f"skins[{s}]: skeleton {skin['skeleton']!r} does not exist")
+        skin_ok.append(good)
+        if good and "inverseBindMatrices" in skin:
+            m = acc(skin["inverseBindMatrices"], f"skins[{s}].inverseBindMatrices", ("MAT4",), {5126})
+            if m is None:
+                continue
+            if len(m) != len(jn):
+                out.append(f"skins[{s}]: {len(m)} inverse bind matrices for {len(jn)} joints")
+                continue
+            ibm = m.reshape(-1, 4, 4).transpose(0, 2, 1)
+            prods = np.stack([world[n] @ ibm[k] for k, n in enumerate(jn)])
+            scale = max(1e-12, max(float(np.abs(world[n][:3, 3]).max()) for n in jn))
+            target = np.eye(4) if strict_bind else prods[0]
+            d = prods - target
+            lin = max(float(np.abs(d[:, :3, :3]).max()), float(np.abs(d[:, 3]).max())) / max(1.0, float(np.abs(target[:3, :3]).max()))
+            trans = float(np.abs(d[:, :3, 3]).max()) / max(scale, float(np.abs(target[:3, 3]).max()))
+            if lin > 1e-4 or trans > 1e-4:
+                want = "identity" if strict_bind else "the same matrix for every joint"
+                out.append(f"skins[{s}]: inverse bind matrices do not invert the joints' world transforms "
+                           f"(world @ IBM should be {want}; max deviation {lin:.2g} in rotation/scale, "
+                           f"{trans:.2g} relative in translation)")
+
+    for m, mesh in enumerate(doc.get("meshes", [])):
+        users = [nd.get("skin") for nd in nodes if nd.get("mesh") == m]
+        for p, prim in enumerate(mesh.get("primitives", [])):
+            where = f"meshes[{m}].primitives[{p}]"
+            attrs = prim.get("attributes", {})
+            if "POSITION" not in attrs:
+                out.append(f"{where}: no POSITION")
+                continue
+            pos = acc(attrs["POSITION"], f"{where}.POSITION", ("VEC3",), {5126})
+            pa = accessors[attrs["POSITION"]] if isinstance(attrs["POSITION"], int) and 0 <= attrs["POSITION"] < len(accessors) else {}
+            if "min" not in pa or "max" not in pa:
+                out.append(f"{where}.POSITION: accessor min/max missing")
+            elif pos is not None:
+                lo, hi = np.asarray(pa["min"], float), np.asarray(pa["max"], float)
+                tol = 1e-5 * max(1.0, float(np.abs(pos).max()))
+                if lo.shape != (3,) or hi.shape != (3,) or np.abs(lo - pos.min(0)).max() > tol or np.abs(hi - pos.max(0)).max() > tol:
+                    out.append(f"{where}.POSITION: accessor min/max do not match the data")
+            nv = pa.get("count", 0)
+            for key, idx in attrs.items():
+                if isinstance(idx, int) and 0 <= idx < len(accessors) and accessors[idx].get("count") != nv:
+                    out.append(f"{where}.{key}: count {accessors[idx].get('count')} != POSITION count {nv}")
+            if "NORMAL" in attrs:
+                acc(attrs["NORMAL"], f"{where}.NORMAL", ("VEC3",), {5126})
+            mode = prim.get("mode", 4)
+            if mode not in range(7):
+                out.append(f"{where}: mode {mode!r} is not a glTF primitive mode")
+            if "indices" in prim:
+                ind = acc(prim["indices"], f"{where}.indices", ("SCALAR",), {5121, 5123, 5125})
+                if ind is not None:
+                    if mode == 4 and len(ind) % 3:
+                        out.append(f"{where}: {len(ind)} triangle indices, not a multiple of 3")
+                    if ind.size and (ind.min() < 0 or ind.max() >= nv):
+                        out.append(f"{where}: index {int(ind.max())} out of range for {nv} vertices")
+            sets = sorted(int(k.split("_")[1]) for k in attrs if k.startswith("JOINTS_") and k.split("_")[1].isdigit())
+            total = None
+            for k in sets:
+                ji = acc(attrs[f"JOINTS_{k}"], f"{where}.JOINTS_{k}", ("VEC4",), {5121, 5123})
+                if f"WEIGHTS_{k}" not in attrs:
+                    out.append(f"{where}: JOINTS_{k} without WEIGHTS_{k}")
+                    continue
+                wi = acc(attrs[f"WEIGHTS_{k}"], f"{where}.WEIGHTS_{k}", ("VEC4",), {5126, 5121, 5123})
+                wa = accessors[attrs[f"WEIGHTS_{k}"]]
+                if wa.get("componentType") != 5126 and not wa.get("normalized"):
+                    out.append(f"{where}.WEIGHTS_{k}: integer weights must be normalized")
+                if wi is not None:
+                    if (wi < 0).any():
+                        out.append(f"{where}.WEIGHTS_{k}: negative weights")
+                    total = wi.sum(axis=1) if total is None else total + wi.sum(axis=1)
+                for s in users:
+                    if ji is None or not isinstance(s, int) or not 0 <= s < len(skins) or not skin_ok[s]:
+                        continue
+                    nj = len(skins[s]["joints"])
+                    if ji.size and (ji.min() < 0 or ji.max() >= nj):
+                        out.append(f"{where}.JOINTS_{k}: joint index {int(ji.max())} >= {nj} joints of skin {s}")
+            if total is not None:
+                bad = np.abs(total - 1.0) > 1e-3
+                if bad.any():
+                    first = int(np.argmax(bad))
+                    out.append(f"{where}: {int(bad.sum())} vertices have weights not summing to 1 "
+                               f"(first: vertex {first}, sum {total[first]:.4g})")
+            if sets and any(s is None for s in users):
+                out.append(f"{where}: has JOINTS_0 but a node uses the mesh without a skin")
+    return out
+
+
+# =============================================================================================
+# rig JSON
+
+
+def write_rig_json(path: str | os.PathLike, rig: Rig) -> Path:
+    """Write the rig as JSON, atomically.
+
+    {"format": "pdt-rig", "version": 1, "joints": [{"name", "position": [x, y, z],
+    "parent": name or null, "deforming": bool}, ...], "bones": [[parent, child], ...]}
+    (names). Skin weights are not stored (use write_rignet or write_glb for them).
+    """
+    path = Path(path)
+    if _cycle_member(rig.parents) is not None:
+        raise PdtError(f"{path}: the rig's hierarchy has a cycle")
+    joints = [
+        {"name": n, "position": [float(x) for x in p],
+         "parent": rig.names[int(q)] if q >= 0 else None, "deforming": bool(d)}
+        for n, p, q, d in zip(rig.names, rig.joints, rig.parents, rig.deforming)
+    ]
+    bones = [[rig.names[int(p)], rig.names[int(c)]] for p, c in rig.bones]
+    text = json.dumps({"format": "pdt-rig", "version": 1, "joints": joints, "bones": bones}, indent=1) + "\n"
+    return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def read_rig_json(path: str | os.PathLike) -> Rig:
+    """Read a rig JSON written by `write_rig_json` (also the `_joints.json` oracle files,
+    whose joints carry "pos" instead of "position").
+
+    Parents are joint names (or null); "bones", when present, must agree with them.
+    Raises PdtError for a missing or unparsable file, missing fields, unknown or duplicate
+    names, non-finite positions and cycles.
+    """
+    path = Path(path)
+    text = _read_text(path)
+    try:
+        doc = json.loads(text)
+    except ValueError as exc:
+        raise PdtError(f"{path}: not valid JSON ({exc})") from None
+    items = doc.get("joints") if isinstance(doc, dict) else None
+    if not isinstance(items, list) or not items:
+        raise PdtError(f"{path}: no 'joints' list")
+    names, pos, par, deform = [], [], [], []
+    for k, j in enumerate(items):
+        if not isinstance(j, dict) or "name" not in j or ("position" not in j and "pos" not in j):
+            raise PdtError(f"{path}: joint {k} lacks a name or a position")
+        p = j.get("position", j.get("pos"))
+        try:
+            p = [float(x) for x in p]
+        except (TypeError, ValueError):
+            raise PdtError(f"{path}: joint {j['name']!r} position {p!r} is not 3 numbers") from None
+        if len(p) != 3 or not np.isfinite(p).all():
+            raise PdtError(f"{path}: joint {j['name']!r} position {p!r} is not 3 finite numbers")
+        names.append(str(j["name"]))
+        pos.append(p)
+        par.append(j.get("parent"))
+        deform.append(bool(j.get("deforming", True)))
+    index = {n: i for i, n in enumerate(names)}
+    if len(index) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise PdtError(f"{path}: joint name {dup!r} appears twice")
+    parents = np.full(len(names), -1, dtype=np.int64)
+    for i, p in enumerate(par):
+        if p is None:
+            continue
+        if p not in index:
+            raise PdtError(f"{path}: joint {names[i]!r} has unknown parent {p!r}")
+        parents[i] = index[p]
+    if _cycle_member(parents) is not None:
+        raise PdtError(f"{path}: the joint parents form a cycle")
+    if isinstance(doc.get("bones"), list):
+        given = {tuple(b) for b in doc["bones"] if isinstance(b, list)}
+        implied = {(names[p], names[c]) for c, p in enumerate(parents) if p >= 0}
+        if given != implied:
+            raise PdtError(f"{path}: 'bones' disagree with the joints' parents")
+    return Rig(names, np.array(pos), parents, np.array(deform), None, meta={"source": str(path)})
+
+
+# =============================================================================================
+# ModelsResource-RigNetv1 layout
+
+
+_SPLITS = {"train": "train_final.txt", "val": "val_final.txt", "test": "test_final.txt"}
+
+
+def rignet_dataset(root: str | os.PathLike, split: str = "train", remesh: bool = True) -> list[tuple[Path, Path]]:
+    """(mesh .obj, rig .txt) pairs of one split of ModelsResource-RigNetv1 under `root`.
+
+    Layout: `obj/<id>.obj` + `rig_info/<id>.txt`, or with `remesh` `obj_remesh/<id>.obj` +
+    `rig_info_remesh/<id>.txt`; split lists `train_final.txt`, `val_final.txt`,
+    `test_final.txt` (one id a line) in `root`. Raises PdtError for an unknown split, a missing
+    folder or split file, an empty split, and ids without their files (how many, and the first).
+    """
+    root = Path(root)
+    if split not in _SPLITS:
+        raise PdtError(f"split {split!r}: expected one of {', '.join(_SPLITS)}")
+    if not root.is_dir():
+        raise PdtError(f"{root}: dataset folder not found")
+    mesh_dir, rig_dir = (root / "obj_remesh", root / "rig_info_remesh") if remesh else (root / "obj", root / "rig_info")
+    for d in (mesh_dir, rig_dir):
+        if not d.is_dir():
+            raise PdtError(f"{d}: folder not found (is {root} a ModelsResource-RigNetv1 copy?)")
+    split_file = root / _SPLITS[split]
+    if not split_file.is_file():
+        raise PdtError(f"{split_file}: split file not found")
+    ids = [line.strip() for line in split_file.read_text(encoding="utf-8").splitlines() if line.strip()]
+    if not ids:
+        raise PdtError(f"{split_file}: lists no ids")
+    pairs, missing = [], []
+    for i in ids:
+        m, r = mesh_dir / f"{i}.obj", rig_dir / f"{i}.txt"
+        if m.is_file() and r.is_file():
+            pairs.append((m, r))
+        else:
+            missing.append(m if not m.is_file() else r)
+    if missing:
+        raise PdtError(f"{split_file}: {len(missing)} of {len(ids)} ids lack their files (first missing: {missing[0]})")
+    return pairs
+
+
+def load_rigged_shape(mesh_path: str | os.PathLike, rig_path: str | os.PathLike | None = None) -> tuple[Mesh, Rig]:
+    """Load a rigged shape: a .glb/.gltf with a skin (rig_path must be None), or a mesh file
+    (.obj, ...) with a RigNet .txt or rig .json file (required). RigNet skin weights must
+    cover the mesh's vertices."""
+    mesh_path = Path(mesh_path)
+    if mesh_path.suffix.lower() in (".glb", ".gltf"):
+        if rig_path is not None:
+            raise PdtError(f"{rig_path}: {mesh_path.name} carries its own skin; do not pass a rig file")
+        return read_gltf_skin(mesh_path)
+    if rig_path is None:
+        raise PdtError(f"{mesh_path}: a {mesh_path.suffix or 'suffix-less'} mesh needs a rig file (RigNet .txt or .json)")
+    rig_path = Path(rig_path)
+    # OBJ is read here, not by trimesh: trimesh splits vertices that carry several texture
+    # coordinates, which would break the vertex numbering the skin lines refer to.
+    mesh = _read_obj(mesh_path) if mesh_path.suffix.lower() == ".obj" else load_mesh(mesh_path, require_faces=True)
+    suffix = rig_path.suffix.lower()
+    if suffix == ".txt":
+        rig = read_rignet(rig_path, num_vertices=len(mesh.vertices))
+    elif suffix == ".json":
+        rig = read_rig_json(rig_path)
+    else:
+        raise PdtError(f"{rig_path}: unknown rig file type {suffix or '(none)'!r}; expected .txt (RigNet) or .json")
+    if rig.weights is not None and len(rig.weights) != len(mesh.vertices):
+        raise PdtError(f"{rig_path}: skin weights for {len(rig.weights)} vertices, {mesh_path.name} has {len(mesh.vertices)}")
+    return mesh, rig
+
+
+def _read_obj(path: Path) -> Mesh:
+    """Vertices (`v` lines, file order) and triangles (`f` lines, polygons fan-triangulated)."""
+    text = _read_text(path)
+    verts, faces = [], []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        if line.startswith("v "):
+            w = line.split()
+            if len(w) < 4:
+                raise PdtError(f"{path}: line {lineno}: a vertex needs 3 coordinates")
+            verts.append([_float(f"{path}: line {lineno}", x) for x in w[1:4]])
+        elif line.startswith("f "):
+            try:
+                idx = [int(w.split("/")[0]) for w in line.split()[1:]]
+            except ValueError:
+                raise PdtError(f"{path}: line {lineno}: bad face {line.strip()!r}") from None
+            if len(idx) < 3:
+                raise PdtError(f"{path}: line {lineno}: a face needs 3 vertices")
+            idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
+            faces.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
+    if not verts:
+        raise PdtError(f"{path}: has no vertices")
+    if not faces:
+        raise PdtError(f"{path}: has no faces; a rigged shape needs a mesh")
+    f = np.array(faces, dtype=np.int64)
+    if f.min() < 0 or f.max() >= len(verts):
+        raise PdtError(f"{path}: face indices out of range for {len(verts)} vertices")
+    return Mesh(np.array(verts, dtype=np.float64), f)

@@ -47,6 +47,16 @@ def _check_joints(joints) -> np.ndarray:
     return np.ascontiguousarray(j)
 
 
+def _number(x, what: str) -> float:
+    try:
+        val = float(x)
+    except (TypeError, ValueError):
+        raise PdtError(f"{what} must be a number, got {x!r}") from None
+    if not np.isfinite(val):
+        raise PdtError(f"{what} must be finite, got {x!r}")
+    return val
+
+
 def _check_mesh(vertices, faces, *, need_faces: bool) -> tuple[np.ndarray, np.ndarray]:
     try:
         v = np.ascontiguousarray(vertices, dtype=np.float64)
@@ -221,12 +231,11 @@ def connect_joints(joints, vertices, faces, root: int | None = None, outside_pen
     """
     p = _check_joints(joints)
     v, f = _check_mesh(vertices, faces, need_faces=True)
-    try:
-        penalty = float(outside_penalty)
-    except (TypeError, ValueError):
-        raise PdtError(f"outside_penalty must be a number, got {outside_penalty!r}") from None
-    if not np.isfinite(penalty) or penalty < 0:
-        raise PdtError(f"outside_penalty must be finite and >= 0, got {outside_penalty!r}")
+    penalty = _number(outside_penalty, "outside_penalty")
+    if penalty < 0:
+        raise PdtError(f"outside_penalty must be >= 0, got {outside_penalty!r}")
+    if sample_step is not None and not _number(sample_step, "sample_step") > 0:
+        raise PdtError(f"sample_step must be > 0, got {sample_step!r}")
     n = len(p)
     if root is not None:
         if isinstance(root, bool) or not isinstance(root, (int, np.integer)):
@@ -242,9 +251,7 @@ def connect_joints(joints, vertices, faces, root: int | None = None, outside_pen
         return Rig(names=["joint_0"], joints=p, parents=[-1], meta=meta)
 
     diag = float(np.linalg.norm(np.ptp(np.vstack([v, p]), axis=0)))
-    step = float(sample_step) if sample_step is not None else diag / 200.0
-    if not np.isfinite(step) or step <= 0:
-        step = max(diag, 1e-12) / 200.0
+    step = float(sample_step) if sample_step is not None else max(diag, 1e-12) / 200.0
     ii, jj = np.triu_indices(n, k=1)
     frac = _segment_outside_fraction(v, f, p, ii, jj, step)
     length = np.linalg.norm(p[jj] - p[ii], axis=1)
@@ -292,34 +299,33 @@ def connect_joints(joints, vertices, faces, root: int | None = None, outside_pen
 # ----------------------------------------------------------------------------- skin weights
 
 
-def _laplacian_and_mass(v: np.ndarray, f: np.ndarray, cot_max: float = 1e3):
+def _laplacian_and_mass(v: np.ndarray, f: np.ndarray):
     """(-L, m): the cotangent stiffness matrix (symmetric positive semi-definite) and barycentric
     lumped masses (area / 3 per incident triangle).
 
-    Cotangents are clamped to [0, cot_max]: degenerate (zero-area) triangles give 0 / huge values
-    otherwise, and non-negative edge weights make -L + diag(M H) an M-matrix (heat weights stay in
-    [0, 1]). Works face by face, so non-manifold and multi-component meshes are fine."""
+    Degenerate triangles (2 * area <= 1e-8 * sum of squared edge lengths: zero-area caps, needles,
+    collinear or repeated vertices) are left out of the stiffness matrix instead of producing
+    infinite cotangents; every other triangle keeps its exact cotangents (negative ones included,
+    so slivers keep the right Dirichlet energy), and each triangle's contribution is positive
+    semi-definite. Works face by face, so non-manifold and multi-component meshes are fine."""
     from scipy.sparse import coo_matrix
 
     nv = len(v)
     tri = v[f]
+    twice_area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    sq = sum(np.einsum("ij,ij->i", tri[:, (k + 1) % 3] - tri[:, k], tri[:, (k + 1) % 3] - tri[:, k]) for k in range(3))
+    good = twice_area > 1e-8 * sq
+    fg, tg, ag = f[good], tri[good], twice_area[good]
     rows, cols, vals = [], [], []
     for k in range(3):
         i, j, l = k, (k + 1) % 3, (k + 2) % 3
-        e1 = tri[:, j] - tri[:, i]
-        e2 = tri[:, l] - tri[:, i]
-        dot = np.einsum("ij,ij->i", e1, e2)
-        cr = np.linalg.norm(np.cross(e1, e2), axis=1)
-        floor = 1e-12 * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) + 1e-300
-        cot = np.clip(np.nan_to_num(dot / np.maximum(cr, floor)), 0.0, cot_max)
-        w = 0.5 * cot
-        a, b = f[:, j], f[:, l]
+        w = 0.5 * np.einsum("ij,ij->i", tg[:, j] - tg[:, i], tg[:, l] - tg[:, i]) / ag  # cot(angle at i) / 2
+        a, b = fg[:, j], fg[:, l]
         rows += [a, b, a, b]
         cols += [b, a, a, b]
         vals += [-w, -w, w, w]
     K = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nv, nv)).tocsc()
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    m = np.bincount(f.ravel(), weights=np.repeat(area / 3.0, 3), minlength=nv)
+    m = np.bincount(f.ravel(), weights=np.repeat(twice_area / 6.0, 3), minlength=nv)
     pos = m[m > 0]
     m = np.maximum(m, 1e-8 * (pos.mean() if len(pos) else 1.0))
     return K, m
@@ -385,16 +391,110 @@ def _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candi
     return W / s
 
 
+def _oriented_patches(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Give every edge-manifold, consistently oriented patch its own vertex copies.
+
+    Two faces stay connected across an edge only when exactly two faces use it and they traverse it
+    in opposite directions; every other edge becomes a boundary. The result satisfies the
+    edge-manifold, oriented input that libigl's edge-collapse decimation requires. Returns
+    (vertices, faces, patch label of each face)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nf, nv = len(f), len(v)
+    he = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = np.minimum(he[:, 0], he[:, 1]) * nv + np.maximum(he[:, 0], he[:, 1])
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    start = np.r_[True, ks[1:] != ks[:-1]]
+    group = np.cumsum(start) - 1
+    counts = np.bincount(group)
+    in_two = counts[group] == 2
+    two = order[in_two].reshape(-1, 2)  # the two half-edges of each edge that two faces share
+    opposite = he[two[:, 0], 0] == he[two[:, 1], 1]
+    pairs = two[opposite] // 3
+    adj = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(nf, nf))
+    _, patch = connected_components(adj, directed=False)
+    keys = patch[:, None].astype(np.int64) * nv + f
+    uniq, new_f = np.unique(keys.ravel(), return_inverse=True)
+    return v[uniq % nv], new_f.reshape(-1, 3).astype(np.int64), patch
+
+
+def _proxy(v: np.ndarray, f: np.ndarray, max_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Decimated stand-in with ~max_vertices vertices (2 * max_vertices faces): libigl's shortest-edge
+    collapse to edge midpoints, run on the oriented manifold patches of the mesh.
+
+    Patches with fewer than 0.1% of the faces (slivers cut off at non-manifold edges, e.g. the
+    zero-volume face pairs marching cubes leaves in creases) are left out when the rest still holds
+    most of the mesh: decimated on their own they would lose all heat diffusion, while their
+    vertices transfer well from the closest point of the body around them.
+
+    Shortest-edge collapse keeps the triangles roughly isotropic. QEM (pdt.geometry.qem) was tried
+    first and is the wrong tool here: on flat and straight parts it removes every vertex it can at
+    zero error, so a cylindrical limb becomes slivers running its whole length, which cannot carry
+    the heat falloff at an elbow (20x-45x larger mean weight error than this proxy on the tests'
+    arm, even with locked vertices or long edges split afterwards)."""
+    import igl
+
+    pv, pf, patch = _oriented_patches(v, f)
+    size = np.bincount(patch)
+    keep = size[patch] >= 1e-3 * len(pf)
+    if keep.sum() >= 0.5 * len(pf):
+        pf = pf[keep]
+    out = igl.decimate(np.asfortranarray(pv), np.asfortranarray(pf.astype(np.int32)), int(2 * max_vertices))
+    dv, df = np.ascontiguousarray(out[0], dtype=np.float64), np.ascontiguousarray(out[1], dtype=np.int64)
+    if len(df) == 0 or len(np.unique(df)) > 1.5 * max_vertices:
+        # libigl refused the input, or the patches are too small to collapse (a triangle soup, a
+        # double-sided or inconsistently oriented mesh): cluster vertices instead
+        return _cluster_proxy(v, f, max_vertices)
+    return dv, df
+
+
+def _cluster_proxy(v: np.ndarray, f: np.ndarray, max_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fallback proxy by vertex clustering on a cubic grid (cell size tuned by bisection to give at
+    most ~max_vertices clusters): cluster means, faces remapped, degenerate and repeated faces
+    dropped. Any topology in, a non-manifold soup out (which the Laplacian accepts); parts closer
+    than a cell may fuse."""
+    tri = v[f]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+    origin = v.min(axis=0)
+    ext = float(np.ptp(v, axis=0).max())
+    lo, hi = 0.0, max(ext, 1e-300)
+    size = np.sqrt(max(area, 1e-300) / max_vertices)
+    best = None
+    for _ in range(30):
+        cell = np.floor((v - origin) / size).astype(np.int64)
+        _, label = np.unique(cell, axis=0, return_inverse=True)
+        label = label.reshape(-1)
+        n = int(label.max()) + 1
+        if n <= max_vertices:
+            best, hi = label, size
+            if n >= 0.8 * max_vertices:
+                break
+        else:
+            lo = size
+        size = 0.5 * (lo + hi) if best is not None else size * 1.5
+    label = best if best is not None else label
+    n = int(label.max()) + 1
+    cv = np.zeros((n, 3))
+    np.add.at(cv, label, v)
+    cv /= np.bincount(label, minlength=n)[:, None]
+    cf = label[f]
+    cf = cf[(cf[:, 0] != cf[:, 1]) & (cf[:, 1] != cf[:, 2]) & (cf[:, 0] != cf[:, 2])]
+    if len(cf):
+        cf = np.unique(cf, axis=0)
+    return cv, cf
+
+
 def _bone_weights(v, f, a, b, method, heat_constant, vis_samples, n_candidates, max_vertices):
-    """Per-bone weights; meshes above max_vertices go through a QEM proxy and barycentric transfer."""
+    """Per-bone weights; meshes above max_vertices go through a decimated proxy and barycentric transfer."""
     if len(v) <= max_vertices:
         return _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candidates)
     import igl
 
-    from pdt.geometry.qem import qem
-
-    proxy = qem(v, f, target_faces=2 * max_vertices)
-    pv, pf = proxy.vertices, proxy.faces
+    pv, pf = _proxy(v, f, max_vertices)
+    if len(pf) == 0:
+        return _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candidates)
     pv_used = np.zeros(len(pv), dtype=bool)
     pv_used[pf.ravel()] = True
     Wp = np.zeros((len(pv), len(a)))
@@ -426,7 +526,7 @@ def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertice
     """(V, J) float64 skin weights, non-negative, rows summing to 1.
 
     method "heat" (Pinocchio's bone heat): for every bone b solve (-L + M H) w_b = M H p_b, i.e.
-    (-M^-1 L + H) w_b = H p_b, with L the cotangent Laplacian (cotangents clamped to [0, 1e3]), M the
+    (-M^-1 L + H) w_b = H p_b, with L the cotangent Laplacian (degenerate triangles left out), M the
     lumped barycentric mass matrix, H_ii = heat_constant / d_i^2, d_i the distance from vertex i to
     its nearest *visible* bone and p_b(i) = 1 where that bone is b (bones tied within 1e-4 share it).
     A bone is visible from a vertex when the segment to its closest point on the bone stays inside
@@ -438,10 +538,11 @@ def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertice
     nearest bone alone when none is visible); a baseline for comparison.
 
     Bone weights then go to the bone's parent joint (module docstring): leaf joints get 0 and a
-    one-joint rig gives all weight to the root. Vertices on no face get their nearest bone outright;
-    faces with repeated indices are ignored. Meshes with more than `max_vertices` face vertices are
-    solved on a QEM proxy (~2 * max_vertices faces) and transferred by barycentric interpolation at
-    the closest proxy point. Finally weights below `min_weight` are zeroed and rows renormalised.
+    one-joint rig gives all weight to the root. Vertices at exactly the same position are solved as
+    one (seams of exported meshes); vertices on no face get their nearest bone outright; faces with
+    a repeated index are ignored. Meshes with more than `max_vertices` face vertices are solved on a
+    decimated proxy (libigl shortest-edge collapse to ~2 * max_vertices faces, see `_proxy`) and
+    transferred by barycentric interpolation at the closest proxy point. Finally weights below `min_weight` are zeroed and rows renormalised.
     The rig is not modified (set rig.weights / rig.deforming yourself).
     """
     if method not in ("heat", "distance"):
@@ -457,9 +558,11 @@ def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertice
                           ("candidates", candidates, 1)):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < lo:
             raise PdtError(f"skin_weights: {name} must be an integer >= {lo}, got {val!r}")
-    if not (np.isfinite(heat_constant) and heat_constant > 0):
+    heat_constant = _number(heat_constant, "skin_weights: heat_constant")
+    min_weight = _number(min_weight, "skin_weights: min_weight")
+    if not heat_constant > 0:
         raise PdtError(f"skin_weights: heat_constant must be > 0, got {heat_constant!r}")
-    if not (np.isfinite(min_weight) and 0 <= min_weight < 1):
+    if not 0 <= min_weight < 1:
         raise PdtError(f"skin_weights: min_weight must be in [0, 1), got {min_weight!r}")
     nv = len(v)
     if nj == 1:
@@ -467,20 +570,26 @@ def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertice
 
     bones = rig.bones
     a, b = rig.joints[bones[:, 0]], rig.joints[bones[:, 1]]
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-    used = np.zeros(nv, dtype=bool)
-    used[f.ravel()] = True
-    Wb = np.zeros((nv, len(bones)))
+    # exact duplicates (UV / normal seams of exported meshes) become one vertex, so that heat flows
+    # across seams and both copies get the same weights; faces with a repeated index are dropped
+    from pdt.geometry.weld import weld
+
+    uv, uf, inv = weld(v, f, tol_rel=0.0)
+    nu = len(uv)
+    used = np.zeros(nu, dtype=bool)
+    used[uf.ravel()] = True
+    Wb = np.zeros((nu, len(bones)))
     iso = np.flatnonzero(~used)
     if len(iso):
-        near, _ = _nearest_bones(v[iso], a, b, 1)
+        near, _ = _nearest_bones(uv[iso], a, b, 1)
         Wb[iso, near[:, 0]] = 1.0
     idx = np.flatnonzero(used)
     if len(idx):
-        remap = np.full(nv, -1, dtype=np.int64)
+        remap = np.full(nu, -1, dtype=np.int64)
         remap[idx] = np.arange(len(idx))
-        Wb[idx] = _bone_weights(v[idx], remap[f], a, b, method, float(heat_constant), int(visibility_samples),
+        Wb[idx] = _bone_weights(uv[idx], remap[uf], a, b, method, float(heat_constant), int(visibility_samples),
                                 int(candidates), int(max_vertices))
+    Wb = Wb[inv]
     W = np.zeros((nv, nj))
     for k, parent in enumerate(bones[:, 0]):
         W[:, parent] += Wb[:, k]

@@ -1,0 +1,716 @@
+"""Polylines from predicted line points: light deduplication, extraction, and polyline files.
+
+The third application of the paper (5.3) moves surface samples of a garment onto its seams and
+boundaries; the points are then clustered into lines "with no merging". `extract_polylines` does
+that step classically, in the frame the points are given in:
+
+1. Exact duplicates are removed; with `dedupe_radius` > 0, points closer than it are averaged
+   first (`dedupe_points`: greedy balls, so a thin line stays thin and is never collapsed).
+2. A radius graph joins the points closer than `radius` (default 6 x `line_spacing`, the typical
+   spacing along the lines; a random sample along a line has gaps of several spacings, which the
+   radius must bridge), and its minimum spanning forest is taken.
+3. Spurs are pruned: a leaf branch (leaf ... first junction) shorter than `spur_length` (default
+   radius) is removed, shortest first, but never so many that a junction keeps fewer than two
+   branches; so the noise twigs along a line and at its ends go while the line keeps its length.
+   Repeated until nothing changes.
+4. Loops are closed and gaps bridged: a leaf end gets an edge to the nearest live point within
+   `close_tol` (default 2 radius) that is far from it along the current graph (graph distance
+   >= max(2 spur_length, 3 close_tol), or in another tree). This is the cycle that the spanning
+   tree had to cut (the two ends of a sampled circle), or a gap wider than the radius inside one
+   line. Where the ends overlapped, the new edge leaves a short tail, which a second pruning pass
+   removes.
+5. The graph is cut into paths between endpoints and junctions, plus pure cycles; each path is
+   ordered by the walk, lightly smoothed (`smooth` passes of the binomial filter 1/4, 1/2, 1/4 with
+   ends and junctions fixed), optionally resampled at a uniform `spacing`, and dropped when shorter
+   than `min_length` (default 2 radius). Cycles (and loops from a junction back to itself) are
+   `closed`; their last point is not repeated.
+
+Measured on a circle, a segment and a helix (spacing h, Gaussian noise 0.2 h and 0.5 h per
+coordinate, 20 seeds each): evenly spaced samples give the 3 curves, correctly closed/open, every
+time (Hausdorff to the truth <= 2.2 h); uniformly random samples, 19 of 20 (Hausdorff <= 4.7 h;
+the miss is a genuine 13 h gap in the sample, split into two polylines). The samples of a cube's
+edges (`baselines.sharp_edge_lines`) give its 12 edges, those of an open cylinder's rims 2 closed
+circles.
+
+Limitations: two different lines closer than `radius` are joined (they share one tree), and a line
+end within `close_tol` of another line is joined to it (a T; on garments, seams do end on other
+seams or on boundaries). Side branches shorter than `spur_length` are removed. A point set
+thicker than about the radius (a tube, not a line) gives parallel strands; average it first with
+`dedupe_radius` near the tube width, or pass a larger `radius`. Points collapsed into tight clumps
+make `line_spacing` too small: dedupe them first (`dedupe_radius`) or pass `radius`.
+
+Files (`write_polylines` / `read_polylines`, format from the suffix, written atomically):
+- .obj: `v x y z` lines and one `l i j k ...` element per polyline (1-based); a closed polyline
+  repeats its first index at the end.
+- .ply: binary little-endian, element vertex (double x, y, z) and element edge (int vertex1,
+  vertex2); each polyline owns its vertices, written in order, and a closed one has the edge from
+  its last vertex back to its first.
+- .json: a list of {"points": [[x, y, z], ...], "closed": bool}.
+"""
+from __future__ import annotations
+
+import heapq
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial import cKDTree
+
+from pdt.errors import PdtError
+from pdt.geometry.io import atomic_write
+
+POLYLINE_SUFFIXES = (".obj", ".ply", ".json")
+
+RADIUS_FACTOR = 6.0  # default radius = RADIUS_FACTOR x line_spacing(points)
+# defaults relative to the radius (see extract_polylines)
+SPUR_FACTOR = 1.0  # spur_length
+MIN_LENGTH_FACTOR = 2.0  # min_length
+CLOSE_FACTOR = 2.0  # close_tol
+
+
+@dataclass
+class Polyline:
+    """An ordered polyline: points (k, 3) float64; `closed` means the last point joins the first
+    (which is not repeated)."""
+
+    points: np.ndarray
+    closed: bool = False
+
+    def __post_init__(self) -> None:
+        self.points = np.asarray(self.points, dtype=np.float64)
+        self.closed = bool(self.closed)
+
+    @property
+    def length(self) -> float:
+        """Total length, with the closing segment of a closed polyline."""
+        p = self.points
+        if len(p) < 2:
+            return 0.0
+        total = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+        if self.closed:
+            total += float(np.linalg.norm(p[-1] - p[0]))
+        return total
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def __array__(self, dtype=None, copy=None):
+        return self.points if dtype is None else self.points.astype(dtype)
+
+
+# ---------------------------------------------------------------------------------------------
+# checks
+
+
+def _check_points(points, name: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.size == 0:
+        return np.zeros((0, 3))
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise PdtError(f"{name} must have shape (N, 3), got {p.shape}")
+    if not np.isfinite(p).all():
+        bad = ~np.isfinite(p).all(axis=1)
+        raise PdtError(f"{name}: {int(bad.sum())} points have NaN or infinite coordinates (first is point {int(np.argmax(bad))})")
+    return p
+
+
+def _check_length(value, name: str, allow_zero: bool = True) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise PdtError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise PdtError(f"{name} must be {'>= 0' if allow_zero else '> 0'} and finite, got {value!r}")
+    return v
+
+
+# ---------------------------------------------------------------------------------------------
+# deduplication
+
+
+def dedupe_points(points: np.ndarray, radius: float) -> np.ndarray:
+    """Merge points closer than `radius` (light deduplication), keeping thin lines thin.
+
+    Greedy balls: the points are visited by decreasing number of neighbours within `radius` (ties by
+    index); each point not yet taken becomes a seed and takes every untaken point within `radius`
+    of it; the group is replaced by its mean. Seeds are pairwise more than `radius` apart, so a line
+    sampled at a spacing above `radius` is left as it is, and a group never spans more than
+    2 radius (unlike merging connected components of the radius graph, which collapses a densely
+    sampled line into one point). radius = 0 removes exact duplicates only.
+    Returns (M, 3) float64, M <= N, ordered by the input index of each group's seed.
+    """
+    p = _check_points(points, "dedupe_points: points")
+    radius = _check_length(radius, "dedupe_points: radius")
+    if len(p) == 0:
+        return p
+    _, first = np.unique(p, axis=0, return_index=True)
+    p = p[np.sort(first)]  # exact duplicates removed, first occurrence kept, input order
+    if radius == 0 or len(p) < 2:
+        return p
+    tree = cKDTree(p)
+    neighbours = tree.query_ball_point(p, radius, return_sorted=False)
+    counts = np.array([len(nb) for nb in neighbours])
+    if counts.max() == 1:
+        return p
+    order = np.lexsort((np.arange(len(p)), -counts))
+    taken = np.zeros(len(p), dtype=bool)
+    seeds, means = [], []
+    for i in order:
+        if taken[i]:
+            continue
+        nb = np.asarray(neighbours[i], dtype=np.int64)
+        nb = nb[~taken[nb]]
+        taken[nb] = True
+        seeds.append(i)
+        means.append(p[nb].mean(axis=0))
+    means = np.asarray(means)
+    return means[np.argsort(seeds, kind="stable")]
+
+
+# ---------------------------------------------------------------------------------------------
+# extraction
+
+
+def extract_polylines(
+    points: np.ndarray,
+    radius: float | None = None,
+    min_length: float | None = None,
+    spur_length: float | None = None,
+    close_tol: float | None = None,
+    smooth: int = 2,
+    spacing: float | None = None,
+    dedupe_radius: float = 0.0,
+) -> list[Polyline]:
+    """Polylines through predicted line points (N, 3); see the module docstring for the steps.
+
+    radius: neighbourhood graph radius; default 6 x `line_spacing` (after deduplication).
+    min_length: polylines shorter than this are dropped (default 2 radius).
+    spur_length: leaf branches shorter than this are pruned at junctions (default radius).
+    close_tol: a leaf end joins the nearest point this close that is far along the graph: closes
+        loops and bridges gaps (default 2 radius; 0 disables).
+    smooth: passes of the binomial smoothing filter (ends and junctions fixed); 0 for none.
+    spacing: if given, each polyline is resampled at this uniform arc-length spacing.
+    dedupe_radius: points closer than this are averaged first (`dedupe_points`); 0 removes exact
+        duplicates only.
+    Returns the polylines, longest first. With dedupe_radius = 0 the result does not depend on the
+    order of the points (they are sorted first). Raises PdtError for an empty or non-finite input or a
+    bad setting.
+    """
+    p = _check_points(points, "extract_polylines: points")
+    if len(p) == 0:
+        raise PdtError("extract_polylines: no points given")
+    if isinstance(smooth, bool) or not isinstance(smooth, (int, np.integer)) or smooth < 0:
+        raise PdtError(f"extract_polylines: smooth must be an integer >= 0, got {smooth!r}")
+    settings = {"radius": radius, "min_length": min_length, "spur_length": spur_length, "close_tol": close_tol, "spacing": spacing}
+    for name, value in settings.items():
+        if value is not None:
+            _check_length(value, f"extract_polylines: {name}", allow_zero=name not in ("radius", "spacing"))
+    _check_length(dedupe_radius, "extract_polylines: dedupe_radius")
+    p = dedupe_points(p, dedupe_radius)
+    p = p[np.lexsort(p.T[::-1])]  # a canonical order: the result does not depend on the input order
+    if len(p) < 2:
+        return []
+    radius = RADIUS_FACTOR * line_spacing(p) if radius is None else float(radius)
+    if radius <= 0:
+        return []  # cannot happen for two distinct points, kept for safety
+    min_length = MIN_LENGTH_FACTOR * radius if min_length is None else float(min_length)
+    spur_length = SPUR_FACTOR * radius if spur_length is None else float(spur_length)
+    close_tol = CLOSE_FACTOR * radius if close_tol is None else float(close_tol)
+
+    n = len(p)
+    tree = cKDTree(p)
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    adj: list[set[int]] = [set() for _ in range(n)]
+    if len(pairs):
+        w = np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=1)  # > 0: no exact duplicates left
+        mst = minimum_spanning_tree(coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()).tocoo()
+        for a, b in zip(mst.row.tolist(), mst.col.tolist()):
+            adj[a].add(b)
+            adj[b].add(a)
+    alive = np.ones(n, dtype=bool)
+    _prune(adj, alive, p, spur_length)
+    if close_tol > 0:
+        if _close_loops(adj, alive, p, tree, close_tol, max(2 * spur_length, 3 * close_tol)):
+            _prune(adj, alive, p, spur_length)
+
+    polylines = []
+    for path, closed, anchored in _decompose(adj, alive):
+        q = _smooth(p[path], closed, anchored, smooth)
+        if spacing is not None:
+            q = resample_polyline(q, closed, spacing)
+        line = Polyline(q, closed)
+        if line.length >= min_length:
+            polylines.append(line)
+    polylines.sort(key=lambda line: -line.length)
+    return polylines
+
+
+def line_spacing(points: np.ndarray, k: int = 8) -> float:
+    """Typical spacing of points sampled along lines: the median distance to the k-th nearest
+    neighbour divided by k / 2 (along a line the k-th neighbour lies about k / 2 spacings away, half
+    the neighbours on each side). Unlike the nearest-neighbour distance, this is not fooled by the
+    random gaps of a random sample (whose median nearest-neighbour distance is a third of the mean
+    spacing). Returns 0 for fewer than two distinct points."""
+    p = _check_points(points, "line_spacing: points")
+    p = np.unique(p, axis=0) if len(p) else p
+    if len(p) < 2:
+        return 0.0
+    k = max(1, min(int(k), len(p) - 1))
+    d, _ = cKDTree(p).query(p, k=k + 1)
+    return float(np.median(d[:, k]) / max(1.0, k / 2))
+
+
+def _dist(p: np.ndarray, a: int, b: int) -> float:
+    return float(np.linalg.norm(p[a] - p[b]))
+
+
+def _remove(adj: list[set[int]], alive: np.ndarray, node: int) -> None:
+    for nb in adj[node]:
+        adj[nb].discard(node)
+    adj[node].clear()
+    alive[node] = False
+
+
+def _prune(adj: list[set[int]], alive: np.ndarray, p: np.ndarray, spur_length: float) -> None:
+    """Remove leaf branches shorter than spur_length, keeping >= 2 branches at every junction."""
+    while True:
+        branches: dict[int, list[tuple[float, list[int]]]] = {}
+        for leaf in np.flatnonzero(alive).tolist():
+            if len(adj[leaf]) != 1:
+                continue
+            nodes, prev, cur = [leaf], leaf, next(iter(adj[leaf]))
+            length = _dist(p, leaf, cur)
+            while len(adj[cur]) == 2:
+                a, b = adj[cur]
+                nxt = b if a == prev else a
+                nodes.append(cur)
+                length += _dist(p, cur, nxt)
+                prev, cur = cur, nxt
+            if len(adj[cur]) >= 3:  # a junction; otherwise a lone path, never pruned
+                branches.setdefault(cur, []).append((length, nodes))
+        removed = False
+        for junction, found in branches.items():
+            found.sort(key=lambda item: item[0])
+            degree = len(adj[junction])
+            for length, nodes in found:
+                if length >= spur_length or degree <= 2:
+                    break
+                for node in nodes:
+                    _remove(adj, alive, node)
+                degree -= 1
+                removed = True
+        if not removed:
+            return
+
+
+def _within_geodesic(adj: list[set[int]], p: np.ndarray, source: int, limit: float) -> set[int]:
+    """Nodes whose graph distance from `source` is below `limit` (bounded Dijkstra)."""
+    best = {source: 0.0}
+    heap = [(0.0, source)]
+    done: set[int] = set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        for v in adj[u]:
+            dv = d + _dist(p, u, v)
+            if dv < limit and dv < best.get(v, np.inf):
+                best[v] = dv
+                heapq.heappush(heap, (dv, v))
+    return done
+
+
+def _close_loops(adj, alive, p, tree: cKDTree, close_tol: float, min_geodesic: float) -> bool:
+    """Join each leaf to its nearest live point within close_tol that is far along the graph."""
+    added = False
+    for leaf in np.flatnonzero(alive).tolist():
+        if len(adj[leaf]) != 1:
+            continue
+        near = [v for v in tree.query_ball_point(p[leaf], close_tol) if alive[v] and v != leaf and v not in adj[leaf]]
+        if not near:
+            continue
+        close = _within_geodesic(adj, p, leaf, min_geodesic)
+        far = [v for v in near if v not in close]
+        if far:
+            v = min(far, key=lambda v: (_dist(p, leaf, v), v))
+            adj[leaf].add(v)
+            adj[v].add(leaf)
+            added = True
+    return added
+
+
+def _decompose(adj: list[set[int]], alive: np.ndarray) -> list[tuple[list[int], bool, bool]]:
+    """Cut the graph into (path, closed, anchored) between endpoints/junctions, plus pure cycles.
+
+    anchored: a closed path that starts at a junction (its first point must stay fixed)."""
+    degree = np.array([len(a) for a in adj])
+    used: set[tuple[int, int]] = set()
+    out = []
+
+    def walk(start: int, first: int) -> list[int]:
+        path, prev, cur = [start], start, first
+        used.add((min(start, first), max(start, first)))
+        while degree[cur] == 2 and cur != start:
+            a, b = adj[cur]
+            nxt = b if a == prev else a
+            path.append(cur)
+            used.add((min(cur, nxt), max(cur, nxt)))
+            prev, cur = cur, nxt
+        path.append(cur)
+        return path
+
+    live = np.flatnonzero(alive).tolist()
+    for s in live:
+        if degree[s] == 2:
+            continue
+        if degree[s] == 0:
+            out.append(([s], False, False))
+            continue
+        for nb in sorted(adj[s]):
+            if (min(s, nb), max(s, nb)) in used:
+                continue
+            path = walk(s, nb)
+            if path[-1] == s:
+                out.append((path[:-1], True, True))
+            else:
+                out.append((path, False, False))
+    for s in live:  # what is left are components where every node has degree 2: pure cycles
+        if degree[s] != 2 or any((min(s, v), max(s, v)) in used for v in adj[s]):
+            continue
+        path = walk(s, min(adj[s]))
+        out.append((path[:-1], True, False))
+    return out
+
+
+def _smooth(q: np.ndarray, closed: bool, anchored: bool, passes: int) -> np.ndarray:
+    q = q.copy()
+    if len(q) < 3:
+        return q
+    for _ in range(passes):
+        if closed:
+            new = 0.25 * np.roll(q, 1, axis=0) + 0.5 * q + 0.25 * np.roll(q, -1, axis=0)
+            if anchored:
+                new[0] = q[0]
+            q = new
+        else:
+            q[1:-1] = 0.25 * q[:-2] + 0.5 * q[1:-1] + 0.25 * q[2:]
+    return q
+
+
+def resample_polyline(points: np.ndarray, closed: bool, spacing: float) -> np.ndarray:
+    """Points at a uniform arc-length spacing (as close to `spacing` as a whole number of segments
+    allows) along an ordered polyline; an open one keeps both ends, a closed one its first point."""
+    q = _check_points(points, "resample_polyline: points")
+    spacing = _check_length(spacing, "resample_polyline: spacing", allow_zero=False)
+    if len(q) < 2:
+        return q
+    ring = np.concatenate([q, q[:1]]) if closed else q
+    seg = np.linalg.norm(np.diff(ring, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = s[-1]
+    if total == 0:
+        return q[:1]
+    count = max(1, int(round(total / spacing)))
+    if closed:
+        count = max(count, 3)
+        t = np.linspace(0.0, total, count, endpoint=False)
+    else:
+        t = np.linspace(0.0, total, count + 1)
+    return np.stack([np.interp(t, s, ring[:, k]) for k in range(3)], axis=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# files
+
+
+def _as_polylines(polylines, path: Path) -> list[Polyline]:
+    out = []
+    for i, item in enumerate(polylines):
+        line = item if isinstance(item, Polyline) else Polyline(np.asarray(item), False)
+        pts = np.asarray(line.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+            raise PdtError(f"{path}: polyline {i} must have shape (k, 3) with k >= 1, got {pts.shape}")
+        if not np.isfinite(pts).all():
+            raise PdtError(f"{path}: refusing to write polyline {i}: NaN or infinite points")
+        out.append(Polyline(pts, line.closed))
+    return out
+
+
+def write_polylines(path: str | os.PathLike, polylines) -> Path:
+    """Write polylines (Polyline objects, or (k, 3) arrays taken as open) as OBJ, PLY or JSON
+    (from the suffix; formats in the module docstring), atomically. Returns the path."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in POLYLINE_SUFFIXES:
+        raise PdtError(f"{path}: cannot write polylines as {suffix or 'a file without a suffix'}; use one of {', '.join(POLYLINE_SUFFIXES)}")
+    lines = _as_polylines(polylines, path)
+    if suffix == ".obj":
+        write = _obj_writer(lines)
+    elif suffix == ".ply":
+        write = _ply_writer(lines)
+    else:
+        write = _json_writer(lines)
+    return atomic_write(path, write)
+
+
+def _obj_writer(lines: list[Polyline]):
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", encoding="ascii") as fh:
+            fh.write(f"# pdt polylines: {len(lines)} ({sum(line.closed for line in lines)} closed)\n")
+            for line in lines:
+                for x, y, z in line.points.tolist():
+                    fh.write(f"v {x!r} {y!r} {z!r}\n")
+            start = 1
+            for line in lines:
+                idx = list(range(start, start + len(line)))
+                if line.closed:
+                    idx.append(start)
+                fh.write("l " + " ".join(map(str, idx)) + "\n")
+                start += len(line)
+
+    return write
+
+
+def _ply_edges(lines: list[Polyline]) -> tuple[np.ndarray, np.ndarray]:
+    vertices, edges, start = [], [], 0
+    for line in lines:
+        k = len(line)
+        vertices.append(line.points)
+        idx = np.arange(start, start + k)
+        e = np.stack([idx[:-1], idx[1:]], axis=1)
+        if line.closed:
+            e = np.concatenate([e, [[idx[-1], idx[0]]]])
+        edges.append(e)
+        start += k
+    v = np.concatenate(vertices) if vertices else np.zeros((0, 3))
+    e = np.concatenate(edges).astype(np.int64) if edges else np.zeros((0, 2), dtype=np.int64)
+    return v, e
+
+
+def _ply_writer(lines: list[Polyline]):
+    v, e = _ply_edges(lines)
+    header = "\n".join([
+        "ply", "format binary_little_endian 1.0", f"comment pdt polylines: {len(lines)}",
+        f"element vertex {len(v)}", "property double x", "property double y", "property double z",
+        f"element edge {len(e)}", "property int vertex1", "property int vertex2", "end_header",
+    ]) + "\n"
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(header.encode("ascii"))
+            fh.write(np.ascontiguousarray(v, dtype="<f8").tobytes())
+            fh.write(np.ascontiguousarray(e, dtype="<i4").tobytes())
+
+    return write
+
+
+def _json_writer(lines: list[Polyline]):
+    data = [{"points": line.points.tolist(), "closed": line.closed} for line in lines]
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(data, fh)
+            fh.write("\n")
+
+    return write
+
+
+def read_polylines(path: str | os.PathLike) -> list[Polyline]:
+    """Read polylines back from OBJ (`v` and `l` elements), PLY (vertex and edge elements,
+    disjoint polylines) or JSON, as written by `write_polylines`. Raises PdtError for a missing or
+    malformed file."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in POLYLINE_SUFFIXES:
+        raise PdtError(f"{path}: cannot read polylines from {suffix or 'a file without a suffix'}; use one of {', '.join(POLYLINE_SUFFIXES)}")
+    if not path.is_file():
+        raise PdtError(f"{path}: file not found")
+    data = path.read_bytes()
+    if not data:
+        raise PdtError(f"{path}: file is empty")
+    if suffix == ".obj":
+        lines = _read_obj(path, data)
+    elif suffix == ".ply":
+        lines = _read_ply(path, data)
+    else:
+        lines = _read_json(path, data)
+    for i, line in enumerate(lines):
+        if not np.isfinite(line.points).all():
+            raise PdtError(f"{path}: polyline {i} has NaN or infinite coordinates")
+    return lines
+
+
+def _read_obj(path: Path, data: bytes) -> list[Polyline]:
+    vertices: list[list[float]] = []
+    elements: list[list[int]] = []
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise PdtError(f"{path}: not a text OBJ file") from None
+    for number, raw in enumerate(text.splitlines(), 1):
+        words = raw.split()
+        if not words:
+            continue
+        try:
+            if words[0] == "v":
+                vertices.append([float(w) for w in words[1:4]])
+                if len(vertices[-1]) != 3:
+                    raise ValueError("a vertex needs 3 coordinates")
+            elif words[0] == "l":
+                idx = []
+                for w in words[1:]:
+                    i = int(w.split("/")[0])
+                    idx.append(i - 1 if i > 0 else len(vertices) + i)
+                if not idx:
+                    raise ValueError("an l element needs at least one index")
+                elements.append(idx)
+        except ValueError as exc:
+            raise PdtError(f"{path}: line {number}: cannot parse {raw.strip()!r} ({exc})") from None
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    lines = []
+    for idx in elements:
+        if min(idx) < 0 or max(idx) >= len(v):
+            raise PdtError(f"{path}: an l element indexes a vertex out of range ({len(v)} vertices)")
+        closed = len(idx) >= 2 and idx[0] == idx[-1]
+        lines.append(Polyline(v[idx[:-1] if closed else idx], closed))
+    return lines
+
+
+def _read_ply(path: Path, data: bytes) -> list[Polyline]:
+    end = data.find(b"end_header")
+    if not data.startswith(b"ply") or end < 0:
+        raise PdtError(f"{path}: not a PLY file (no 'ply' magic or no end_header)")
+    body = data[data.find(b"\n", end) + 1:]
+    fmt, elements = None, []
+    for line in data[:end].decode("ascii", errors="replace").splitlines()[1:]:
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format" and len(words) >= 2:
+            fmt = words[1]
+        elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
+            elements.append((words[1], int(words[2]), []))
+        elif words[0] == "property" and elements and len(words) == 3 and words[1] in _PLY_TYPES:
+            elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
+        else:
+            raise PdtError(f"{path}: unsupported PLY header line {line!r} (expected scalar vertex and edge properties)")
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise PdtError(f"{path}: unknown PLY format {fmt!r}")
+    tables = {}
+    offset = 0
+    rows = body.decode("ascii", errors="replace").split("\n") if fmt == "ascii" else None
+    for name, count, props in elements:
+        if not props:
+            raise PdtError(f"{path}: PLY element {name!r} has no properties")
+        dtype = np.dtype([(p, t) for p, t in props])
+        try:
+            if fmt == "ascii":
+                chunk = [r.split() for r in rows[offset:offset + count]]
+                if len(chunk) != count or any(len(r) < len(props) for r in chunk):
+                    raise ValueError(f"expected {count} lines of {len(props)} values for element {name!r}")
+                table = np.array([tuple(r[: len(props)]) for r in chunk], dtype=dtype) if count else np.zeros(0, dtype)
+                offset += count
+            else:
+                dtype = dtype.newbyteorder("<" if fmt == "binary_little_endian" else ">")
+                size = count * dtype.itemsize
+                if len(body) < offset + size:
+                    raise ValueError(f"file is truncated in element {name!r}")
+                table = np.frombuffer(body, dtype=dtype, count=count, offset=offset)
+                offset += size
+        except (ValueError, TypeError) as exc:
+            raise PdtError(f"{path}: cannot read PLY element ({exc})") from None
+        tables[name] = table
+    if "vertex" not in tables or not {"x", "y", "z"} <= set(tables["vertex"].dtype.names):
+        raise PdtError(f"{path}: PLY has no vertex element with x, y, z")
+    vt = tables["vertex"]
+    v = np.stack([vt[c].astype(np.float64) for c in "xyz"], axis=1)
+    if "edge" in tables:
+        et = tables["edge"]
+        if not {"vertex1", "vertex2"} <= set(et.dtype.names):
+            raise PdtError(f"{path}: PLY edge element lacks vertex1, vertex2")
+        e = np.stack([et["vertex1"].astype(np.int64), et["vertex2"].astype(np.int64)], axis=1)
+    else:
+        e = np.zeros((0, 2), dtype=np.int64)
+    if len(e) and (e.min() < 0 or e.max() >= len(v)):
+        raise PdtError(f"{path}: PLY edges index vertices out of range ({len(v)} vertices)")
+    return _chains(path, v, e)
+
+
+_PLY_TYPES = {
+    "char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
+    "float": "f4", "double": "f8", "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2",
+    "int32": "i4", "uint32": "u4", "float32": "f4", "float64": "f8",
+}
+
+
+def _chains(path: Path, v: np.ndarray, e: np.ndarray) -> list[Polyline]:
+    """Disjoint paths and cycles from an edge list; every vertex has at most two edge ends."""
+    n = len(v)
+    nbrs: list[list[int]] = [[] for _ in range(n)]
+    succ = [-1] * n  # the written direction: vertex1 -> vertex2
+    for a, b in e.tolist():
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+        if succ[a] < 0:
+            succ[a] = b
+    if any(len(nb) > 2 for nb in nbrs):
+        raise PdtError(f"{path}: a vertex is used by more than two edges; expected disjoint polylines")
+    seen = np.zeros(n, dtype=bool)
+    starts = []
+    for i in range(n):  # open chains (and lone points) first found from their lower-index end
+        if len(nbrs[i]) < 2 and not seen[i]:
+            chain = _follow(i, nbrs[i][0] if nbrs[i] else -1, nbrs)
+            seen[chain] = True
+            starts.append((chain[0], Polyline(v[chain], False)))
+    for i in range(n):  # what is left are cycles
+        if not seen[i]:
+            first = succ[i] if succ[i] >= 0 else min(nbrs[i])
+            chain = _follow(i, first, nbrs, closed=True)
+            seen[chain] = True
+            starts.append((chain[0], Polyline(v[chain], True)))
+    starts.sort(key=lambda item: item[0])
+    return [line for _, line in starts]
+
+
+def _follow(start: int, first: int, nbrs: list[list[int]], closed: bool = False) -> list[int]:
+    chain = [start]
+    if first < 0 or first == start:  # a lone point, or a one-point closed loop (self edge)
+        return chain
+    prev, cur = start, first
+    while cur != start:
+        chain.append(cur)
+        rest = list(nbrs[cur])
+        rest.remove(prev)
+        if not rest:
+            break
+        prev, cur = cur, rest[0]
+    return chain
+
+
+def _read_json(path: Path, data: bytes) -> list[Polyline]:
+    try:
+        items = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PdtError(f"{path}: cannot be parsed as JSON ({exc})") from None
+    if not isinstance(items, list):
+        raise PdtError(f"{path}: expected a JSON list of {{points, closed}} objects")
+    lines = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or "points" not in item:
+            raise PdtError(f"{path}: item {i} is not an object with 'points'")
+        try:
+            pts = np.asarray(item["points"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PdtError(f"{path}: item {i}: points are not a list of numbers") from None
+        if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+            raise PdtError(f"{path}: item {i}: points must have shape (k, 3) with k >= 1, got {pts.shape}")
+        closed = item.get("closed", False)
+        if not isinstance(closed, bool):
+            raise PdtError(f"{path}: item {i}: 'closed' must be true or false")
+        lines.append(Polyline(pts, closed))
+    return lines

@@ -1,0 +1,662 @@
+"""Rigging file formats: RigNet text, glTF skins (oracle: the 70 shared characters), GLB
+writing and validation, rig JSON, the RigNetv1 dataset layout."""
+
+import csv
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from pdt.errors import PdtError
+from pdt.geometry.io import Mesh
+from pdt.rigging.io import (
+    load_rigged_shape,
+    read_gltf_skin,
+    read_rig_json,
+    read_rignet,
+    rignet_dataset,
+    validate_glb,
+    write_glb,
+    write_rig_json,
+    write_rignet,
+)
+from pdt.rigging.rig import Rig
+
+RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
+MANIFEST = RIGS / "manifest.csv"
+needs_rigs = pytest.mark.skipif(not MANIFEST.is_file(), reason=f"shared rig data not found at {RIGS}")
+
+
+# ---------------------------------------------------------------------------------------------
+# fixtures
+
+
+def _rig(n_vertices=None, vertices=None, roots=1):
+    """A 6-joint rig (spine with two arms); roots=2 detaches the last joint as a second root."""
+    names = ["hips", "spine", "head", "arm.L", "arm.R", "tail"]
+    joints = np.array([[0, 0.4, 0], [0, 0.6, 0], [0, 0.9, 0], [0.3, 0.7, 0], [-0.3, 0.7, 0], [0, 0.3, -0.3]])
+    parents = [-1, 0, 1, 1, 1, 0 if roots == 1 else -1]
+    weights = None
+    if vertices is not None:
+        d = np.linalg.norm(vertices[:, None] - joints[None], axis=2)
+        weights = np.exp(-d / 0.08)
+        weights[weights < 1e-3 * weights.max(axis=1, keepdims=True)] = 0.0
+        weights /= weights.sum(axis=1, keepdims=True)
+    return Rig(names, joints, parents, None if weights is None else (weights > 0).any(0), weights)
+
+
+@pytest.fixture(scope="module")
+def shape():
+    tm = trimesh.creation.icosphere(subdivisions=2, radius=0.35)
+    v = np.asarray(tm.vertices) + [0, 0.6, 0]
+    return v, np.asarray(tm.faces, dtype=np.int64)
+
+
+@pytest.fixture(scope="module")
+def skinned(shape):
+    v, f = shape
+    return v, f, _rig(vertices=v)
+
+
+def _one_line(exc):
+    msg = str(exc.value)
+    assert "\n" not in msg
+    return msg
+
+
+# ---------------------------------------------------------------------------------------------
+# RigNet text
+
+
+def test_rignet_round_trip_with_skin(tmp_path, skinned):
+    v, _, rig = skinned
+    p = write_rignet(tmp_path / "r.txt", rig)
+    back = read_rignet(p)
+    assert back.names == rig.names
+    np.testing.assert_array_equal(back.joints, rig.joints)  # repr precision: exact
+    np.testing.assert_array_equal(back.parents, rig.parents)
+    np.testing.assert_allclose(back.weights, rig.weights, atol=1e-15)
+    np.testing.assert_allclose(back.weights.sum(1), 1.0)
+    np.testing.assert_array_equal(back.deforming, (rig.weights > 0).any(0))
+    text = p.read_text()
+    assert text.count("\nskin ") == len(v) and text.count("\nhier ") == len(rig.names) - 1
+    pairs = sum((len(l.split()) - 2) // 2 for l in text.splitlines() if l.startswith("skin"))
+    assert pairs == int((rig.weights > 0).sum()) < rig.weights.size  # zero weights skipped
+    assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]  # atomic: no temp left
+
+
+def test_rignet_without_skin_and_renormalisation(tmp_path):
+    p = tmp_path / "r.txt"
+    p.write_text("joints a 0 0 0\njoints b 0 1 0\njoints c 0 2 0\nroot a\nhier a b\nhier b c\n")
+    rig = read_rignet(p)
+    assert rig.weights is None and rig.deforming.all() and rig.parents.tolist() == [-1, 0, 1]
+    p.write_text("joints a 0 0 0\njoints b 0 1 0\nroot a\nskin 0 a 2 b 2\nskin 2 b 0.5\nhier a b\n")
+    rig = read_rignet(p)
+    np.testing.assert_allclose(rig.weights, [[0.5, 0.5], [0, 0], [0, 1]])
+    assert rig.deforming.tolist() == [True, True]
+    assert read_rignet(p, num_vertices=5).weights.shape == (5, 2)
+    with pytest.raises(PdtError, match="has 2 vertices"):
+        read_rignet(p, num_vertices=2)
+    p.write_text("joints a 0 0 0\njoints b 0 1 0\nroot a\nskin 0 a 1\nhier a b\n")
+    assert read_rignet(p).deforming.tolist() == [True, False]
+
+
+def test_rignet_several_roots(tmp_path, shape):
+    rig = _rig(roots=2)
+    p = write_rignet(tmp_path / "r.txt", rig)
+    text = p.read_text()
+    assert text.count("root ") == 1 and "root hips" in text
+    back = read_rignet(p)
+    assert back.parents.tolist() == rig.parents.tolist() and back.meta["root"] == "hips"
+
+
+@pytest.mark.parametrize(
+    "content, match",
+    [
+        (None, "not found"),
+        ("", "empty"),
+        ("   \n\n", "empty"),
+        ("joints a 0 0 0\nroot a\nbone a b\n", "unknown line tag 'bone'"),
+        ("joints a 0 0 0\njoints b 0 1 0\nroot a\nhier a c\n", "unknown joint 'c'"),
+        ("joints a 0 0 0\njoints b 0 1 0\nhier a b\n", "no 'root' line"),
+        ("joints a 0 0 0\nroot z\n", "root 'z' is not a joint"),
+        ("joints a 0 0 0\nroot a\nroot a\n", "second root"),
+        ("joints a 0 nan 0\nroot a\n", "not a finite number"),
+        ("joints a 0 0 0\nroot a\nskin 0 a nan\n", "not a finite number"),
+        ("joints a 0 x 0\nroot a\n", "'x' is not a number"),
+        ("joints a 0 0\nroot a\n", "expected 'joints"),
+        ("joints a 0 0 0\njoints a 1 0 0\nroot a\n", "defined twice"),
+        ("joints a 0 0 0\njoints b 0 1 0\njoints c 0 2 0\nroot a\nhier a c\nhier b c\n", "second parent"),
+        ("joints a 0 0 0\njoints b 0 1 0\njoints c 0 2 0\nroot a\nhier b c\nhier c b\n", "cycle"),
+        ("joints a 0 0 0\njoints b 0 1 0\nroot a\nhier b a\n", "cannot have a parent"),
+        ("joints a 0 0 0\nroot a\nskin 0 a -1\n", "negative skin weight"),
+        ("joints a 0 0 0\nroot a\nskin 0 q 1\n", "unknown joint 'q'"),
+        ("joints a 0 0 0\nroot a\nskin 0 a 1\nskin 0 a 1\n", "second skin line"),
+        ("joints a 0 0 0\nroot a\nskin x a 1\n", "not an integer"),
+        ("root a\n", "no 'joints' lines"),
+    ],
+)
+def test_rignet_bad_files(tmp_path, content, match):
+    p = tmp_path / "bad.txt"
+    if content is not None:
+        p.write_text(content)
+    with pytest.raises(PdtError, match=match) as exc:
+        read_rignet(p)
+    assert str(p) in _one_line(exc)
+
+
+def test_write_rignet_rejects_names_with_spaces(tmp_path):
+    rig = Rig(["left arm", "b"], np.zeros((2, 3)), [-1, 0])
+    with pytest.raises(PdtError, match="whitespace"):
+        write_rignet(tmp_path / "r.txt", rig)
+    assert not list(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------------------------------------
+# glTF skin reader: the oracle
+
+
+def _read_obj(path):
+    v, f = [], []
+    for line in open(path):
+        if line.startswith("v "):
+            v.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith("f "):
+            f.append([int(w.split("/")[0]) - 1 for w in line.split()[1:4]])
+    return np.array(v), np.array(f, dtype=np.int64)
+
+
+def _manifest():
+    return list(csv.DictReader(open(MANIFEST))) if MANIFEST.is_file() else []
+
+
+@needs_rigs
+def test_gltf_skin_matches_oracle_for_all_characters(tmp_path):
+    """All 70 characters (about 3 s): joints, hierarchy, deforming flags, bind mesh, and our
+    RigNet writer gives the oracle's root and hier lines."""
+    rows = _manifest()
+    assert len(rows) == 70
+    failures = []
+    for row in rows:
+        glb = RIGS / row["file"]
+        stem = str(glb)[: -len(".glb")]
+        try:
+            mesh, rig = read_gltf_skin(glb)
+            oracle = json.loads(Path(stem + "_joints.json").read_text())["joints"]
+            names = [j["name"] for j in oracle]
+            assert rig.names == names, "joint names/order"
+            np.testing.assert_allclose(rig.joints, [j["pos"] for j in oracle], rtol=0, atol=1e-9)
+            parents = [names.index(j["parent"]) if j["parent"] is not None else -1 for j in oracle]
+            assert rig.parents.tolist() == parents, "hierarchy"
+            assert rig.deforming.tolist() == [j["deforming"] for j in oracle], "deforming flags"
+            assert len(names) == int(row["joints"]) and int(rig.deforming.sum()) == int(row["deforming_joints"])
+            assert int((rig.parents < 0).sum()) == int(row["root_joints"]), "root count"
+            # the RigNet text oracle, through our RigNet reader
+            txt = read_rignet(stem + "_rig.txt")
+            assert txt.names == names and txt.parents.tolist() == parents
+            np.testing.assert_allclose(txt.joints, rig.joints, rtol=0, atol=1e-8)  # written with %.8f
+            bare = Rig(rig.names, rig.joints, rig.parents)
+            ours = write_rignet(tmp_path / "rig.txt", bare).read_text().splitlines()
+            theirs = Path(stem + "_rig.txt").read_text().splitlines()
+            assert [l for l in ours if not l.startswith("joints")] == [l for l in theirs if not l.startswith("joints")]
+            # the bind mesh: welded positions (written with %.6f) and faces, exactly in order
+            ov, of = _read_obj(stem + "_bind.obj")
+            assert len(ov) == int(row["bind_mesh_vertices_welded"]) and len(of) == int(row["bind_mesh_faces"])
+            assert mesh.vertices.shape == ov.shape and mesh.faces.shape == of.shape, "mesh size"
+            np.testing.assert_allclose(mesh.vertices, ov, rtol=0, atol=6e-7)
+            np.testing.assert_array_equal(mesh.faces, of)
+            assert rig.weights.shape == (len(ov), len(names))
+            s = rig.weights.sum(1)
+            assert np.all((np.abs(s - 1) < 1e-9) | (s == 0)) and (s > 0).mean() > 0.99
+        except (AssertionError, PdtError) as exc:
+            failures.append(f"{row['file']}: {str(exc).splitlines()[0][:200]}")
+    assert not failures, "\n".join(failures)
+
+
+@needs_rigs
+def test_gltf_skin_oracle_findings():
+    """What the oracle revealed: rigid (unskinned) parts below joints are part of the bind mesh;
+    NaN weights occur; a second skin can live in another bind frame (align_skins fixes it)."""
+    stag = RIGS / "quaternius_glb/animals_pack/Stag.glb"
+    with_horns, _ = read_gltf_skin(stag)
+    without, _ = read_gltf_skin(stag, rigid_parts=False)
+    assert len(without.faces) < len(with_horns.faces) == 3667
+    _, bee = read_gltf_skin(RIGS / "quaternius_glb/platformer_game_pack/Bee.glb")
+    assert bee.meta["nan_weights"] == 12
+    # several skins, identical inverse bind matrices: alignment changes nothing
+    char = RIGS / "quaternius_glb/platformer_game_pack/Character.glb"
+    a, ra = read_gltf_skin(char, weld=False)
+    b, _ = read_gltf_skin(char, weld=False, align_skins=True)
+    assert len(ra.meta["skins"]) == 4
+    np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-12)
+    # the gun of Enemy_2Legs_Gun is stored in a bind frame scaled 7.6x: aligned, it shrinks
+    gun = RIGS / "quaternius_glb/cyberpunk_pack/Enemy_2Legs_Gun.glb"
+    raw, rig = read_gltf_skin(gun, weld=False)
+    al, _ = read_gltf_skin(gun, weld=False, align_skins=True)
+    ext = lambda v: np.ptp(v, axis=0).max()
+    joint_ext = ext(rig.joints)
+    assert ext(raw.vertices) > 4 * joint_ext and ext(al.vertices) < 2.5 * joint_ext
+
+
+def test_gltf_reader_errors(tmp_path, skinned):
+    v, f, rig = skinned
+    with pytest.raises(PdtError, match="not found"):
+        read_gltf_skin(tmp_path / "none.glb")
+    (tmp_path / "empty.glb").write_bytes(b"")
+    with pytest.raises(PdtError, match="empty"):
+        read_gltf_skin(tmp_path / "empty.glb")
+    (tmp_path / "junk.glb").write_bytes(b"not a gltf at all")
+    with pytest.raises(PdtError, match="neither a GLB"):
+        read_gltf_skin(tmp_path / "junk.glb")
+    plain = tmp_path / "plain.glb"
+    plain.write_bytes(trimesh.creation.box().export(file_type="glb"))
+    with pytest.raises(PdtError, match="no skinned mesh") as exc:
+        read_gltf_skin(plain)
+    assert str(plain) in _one_line(exc)
+    good = write_glb(tmp_path / "good.glb", v, f, rig)
+    data = good.read_bytes()
+    (tmp_path / "trunc.glb").write_bytes(data[: len(data) // 2])
+    with pytest.raises(PdtError, match="truncated"):
+        read_gltf_skin(tmp_path / "trunc.glb")
+    doc, binary = _unpack(good)
+    doc["accessors"][0]["sparse"] = {"count": 1}
+    _pack(tmp_path / "sparse.glb", doc, binary)
+    with pytest.raises(PdtError, match="sparse accessors are not supported"):
+        read_gltf_skin(tmp_path / "sparse.glb")
+    doc, binary = _unpack(good)
+    doc["accessors"][0]["count"] += 10
+    _pack(tmp_path / "over.glb", doc, binary)
+    with pytest.raises(PdtError, match="run past the end"):
+        read_gltf_skin(tmp_path / "over.glb")
+
+
+# ---------------------------------------------------------------------------------------------
+# GLB writer + validator
+
+
+def _unpack(path):
+    data = Path(path).read_bytes()
+    jlen = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + jlen])
+    blen = struct.unpack_from("<I", data, 20 + jlen)[0]
+    return doc, data[28 + jlen : 28 + jlen + blen]
+
+
+def _pack(path, doc, binary):
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    binary = binary + b"\0" * (-len(binary) % 4)
+    doc["buffers"][0]["byteLength"] = len(binary)
+    js = json.dumps(doc).encode()
+    js += b" " * (-len(js) % 4)
+    total = 28 + len(js) + len(binary)
+    Path(path).write_bytes(struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<II", len(js), 0x4E4F534A) + js
+                           + struct.pack("<II", len(binary), 0x004E4942) + binary)
+    return Path(path)
+
+
+def _add_accessor(doc, binary, arr, ctype, typ, stride=None, **extra):
+    """Append `arr` as a new buffer view (optionally strided) + accessor; returns (binary, index)."""
+    arr = np.ascontiguousarray(arr)
+    if stride is not None:  # pad each element to `stride` bytes
+        row = arr.reshape(len(arr), -1).view(np.uint8).reshape(len(arr), -1)
+        padded = np.zeros((len(arr), stride), dtype=np.uint8)
+        padded[:, : row.shape[1]] = row
+        data = padded.tobytes()
+    else:
+        data = arr.tobytes()
+    binary = binary + b"\0" * (-len(binary) % 4)
+    view = {"buffer": 0, "byteOffset": len(binary), "byteLength": len(data)}
+    if stride is not None:
+        view["byteStride"] = stride
+    doc["bufferViews"].append(view)
+    doc["accessors"].append({"bufferView": len(doc["bufferViews"]) - 1, "componentType": ctype,
+                             "count": len(arr), "type": typ, **extra})
+    return binary + data, len(doc["accessors"]) - 1
+
+
+def _top4(w):
+    out = np.zeros_like(w)
+    idx = np.argsort(-w, axis=1, kind="stable")[:, :4]
+    np.put_along_axis(out, idx, np.take_along_axis(w, idx, axis=1), axis=1)
+    return out / out.sum(1, keepdims=True)
+
+
+def test_write_glb_round_trip(tmp_path, skinned):
+    v, f, rig = skinned
+    assert ((rig.weights > 0).sum(1) > 4).any()  # the top-4 cut matters
+    p = write_glb(tmp_path / "char.glb", v, f, rig)
+    assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]
+    assert validate_glb(p) == []
+    mesh, back = read_gltf_skin(p, weld=False)
+    assert back.names == rig.names
+    np.testing.assert_allclose(back.joints, rig.joints, atol=1e-6)
+    np.testing.assert_array_equal(back.parents, rig.parents)
+    assert [tuple(b) for b in back.bones] == [tuple(b) for b in rig.bones]
+    np.testing.assert_allclose(mesh.vertices, v, atol=1e-6)
+    np.testing.assert_array_equal(mesh.faces, f)
+    np.testing.assert_allclose(back.weights.sum(1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(back.weights, _top4(rig.weights), atol=1e-6)
+    assert ((back.weights > 0).sum(1) <= 4).all()
+    # welding a clean mesh changes nothing
+    welded, _ = read_gltf_skin(p)
+    assert welded.vertices.shape == v.shape
+    # structure: armature root holding the joint root and the mesh node, which uses the skin
+    doc, _ = _unpack(p)
+    j = len(rig.names)
+    assert len(doc["nodes"]) == j + 2 and doc["scenes"][0]["nodes"] == [0]
+    assert doc["nodes"][0]["children"] == [1, j + 1]
+    assert doc["nodes"][j + 1] == {"name": "Mesh", "mesh": 0, "skin": 0}
+    assert doc["skins"][0]["skeleton"] == 1
+    attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+    assert doc["accessors"][attrs["JOINTS_0"]]["componentType"] == 5123
+    assert doc["accessors"][attrs["WEIGHTS_0"]]["componentType"] == 5126
+    assert "min" in doc["accessors"][attrs["POSITION"]] and "NORMAL" in attrs
+    assert all(bv["byteOffset"] % 4 == 0 for bv in doc["bufferViews"])
+    assert p.stat().st_size % 4 == 0
+    # another parser agrees on the geometry
+    scene = trimesh.load(p, process=False)
+    geom = next(iter(scene.geometry.values()))
+    np.testing.assert_allclose(np.sort(geom.vertices, axis=0), np.sort(v, axis=0), atol=1e-6)
+
+
+def test_write_glb_several_roots_and_edge_cases(tmp_path, shape):
+    v, f = shape
+    rig = _rig(vertices=v, roots=2)
+    p = write_glb(tmp_path / "two.glb", v, f, rig, normals=False)
+    assert validate_glb(p) == []
+    doc, _ = _unpack(p)
+    assert len(doc["nodes"]) == len(rig.names) + 2  # no fake joint
+    assert "skeleton" not in doc["skins"][0] and doc["nodes"][0]["children"] == [1, 6, 7]
+    assert "NORMAL" not in doc["meshes"][0]["primitives"][0]["attributes"]
+    _, back = read_gltf_skin(p)
+    assert back.parents.tolist() == rig.parents.tolist()
+    # a weightless vertex is bound to its nearest joint
+    w = rig.weights.copy()
+    w[0] = 0
+    rig0 = Rig(rig.names, rig.joints, rig.parents, None, w)
+    _, back = read_gltf_skin(write_glb(tmp_path / "w0.glb", v, f, rig0), weld=False)
+    assert back.weights[0].max() == 1.0
+    assert np.argmax(back.weights[0]) == np.argmin(np.linalg.norm(rig.joints - v[0], axis=1))
+    with pytest.raises(PdtError, match="no skin weights"):
+        write_glb(tmp_path / "x.glb", v, f, _rig())
+    with pytest.raises(PdtError, match="weights for"):
+        write_glb(tmp_path / "x.glb", v[:-1], f[:1], rig)
+    with pytest.raises(PdtError, match="out of range"):
+        write_glb(tmp_path / "x.glb", v, f + len(v), rig)
+    assert not (tmp_path / "x.glb").exists()
+
+
+def test_validate_glb_reports_corruption(tmp_path, skinned):
+    v, f, rig = skinned
+    good = write_glb(tmp_path / "good.glb", v, f, rig)
+    data = good.read_bytes()
+    doc, binary = _unpack(good)
+    attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+
+    def variant(name, edit):
+        d, b = json.loads(json.dumps(doc)), binary
+        b = edit(d, b) or b
+        return validate_glb(_pack(tmp_path / f"{name}.glb", d, b))
+
+    (tmp_path / "trunc.glb").write_bytes(data[:-100])
+    assert any("length" in p for p in validate_glb(tmp_path / "trunc.glb"))
+    (tmp_path / "tiny.glb").write_bytes(data[:10])
+    assert validate_glb(tmp_path / "tiny.glb")
+    (tmp_path / "magic.glb").write_bytes(b"GLTF" + data[4:])
+    assert any("magic" in p for p in validate_glb(tmp_path / "magic.glb"))
+    assert validate_glb(tmp_path / "none.glb") == [f"{tmp_path / 'none.glb'}: file not found"]
+
+    def grow(d, b):
+        d["accessors"][attrs["POSITION"]]["count"] += 1
+    assert any("run past" in p for p in variant("count", grow))
+
+    def bad_view(d, b):
+        d["accessors"][attrs["NORMAL"]]["bufferView"] = 99
+    assert any("bufferView 99 does not exist" in p for p in variant("view", bad_view))
+
+    def bad_type(d, b):
+        d["accessors"][attrs["JOINTS_0"]]["componentType"] = 5126
+    assert any("JOINTS_0" in p for p in variant("ctype", bad_type))
+
+    def bad_joint(d, b):
+        acc = d["accessors"][attrs["JOINTS_0"]]
+        off = d["bufferViews"][acc["bufferView"]]["byteOffset"]
+        b = bytearray(b)
+        b[off : off + 2] = struct.pack("<H", 77)
+        return bytes(b)
+    assert any("joint index 77" in p for p in variant("joint", bad_joint))
+
+    def bad_weight(d, b):
+        acc = d["accessors"][attrs["WEIGHTS_0"]]
+        off = d["bufferViews"][acc["bufferView"]]["byteOffset"]
+        b = bytearray(b)
+        b[off : off + 4] = struct.pack("<f", 5.0)
+        return bytes(b)
+    assert any("not summing to 1" in p for p in variant("weight", bad_weight))
+
+    def bad_index(d, b):
+        acc = d["accessors"][doc["meshes"][0]["primitives"][0]["indices"]]
+        off = d["bufferViews"][acc["bufferView"]]["byteOffset"]
+        b = bytearray(b)
+        b[off : off + 4] = struct.pack("<I", 10**6)
+        return bytes(b)
+    assert any("out of range" in p for p in variant("index", bad_index))
+
+    def bad_ibm(d, b):
+        d["nodes"][2]["translation"] = [5.0, 5.0, 5.0]
+    assert any("inverse bind matrices" in p for p in variant("ibm", bad_ibm))
+
+    def bad_minmax(d, b):
+        d["accessors"][attrs["POSITION"]]["max"] = [9.0, 9.0, 9.0]
+    assert any("min/max" in p for p in variant("minmax", bad_minmax))
+
+    def bad_child(d, b):
+        d["nodes"][1]["children"].append(1)
+    assert variant("cycle", bad_child)
+
+
+def test_gltf_reader_strided_normalised_and_gltf_json(tmp_path, skinned):
+    v, f, rig = skinned
+    good = write_glb(tmp_path / "good.glb", v, f, rig)
+    ref_mesh, ref = read_gltf_skin(good, weld=False)
+    doc, binary = _unpack(good)
+    prim = doc["meshes"][0]["primitives"][0]
+    w = np.array(ref.weights)
+    top = np.argsort(-w, axis=1)[:, :4]
+    # POSITION in a strided view, WEIGHTS_0 as normalised UNSIGNED_BYTE, a second set JOINTS_1/WEIGHTS_1
+    binary, prim["attributes"]["POSITION"] = _add_accessor(
+        doc, binary, v.astype("<f4"), 5126, "VEC3", stride=16, min=list(v.min(0)), max=list(v.max(0)))
+    tw = np.take_along_axis(w, top, axis=1)
+    q = np.round(tw[:, :2] / tw[:, :2].sum(1, keepdims=True) * 255)
+    q[:, 1] = 255 - q[:, 0]
+    binary, prim["attributes"]["WEIGHTS_0"] = _add_accessor(
+        doc, binary, np.c_[q, np.zeros((len(v), 2))].astype("u1"), 5121, "VEC4", normalized=True)
+    binary, prim["attributes"]["JOINTS_0"] = _add_accessor(doc, binary, top.astype("<u2"), 5123, "VEC4")
+    binary, prim["attributes"]["JOINTS_1"] = _add_accessor(doc, binary, top.astype("<u2"), 5123, "VEC4")
+    binary, prim["attributes"]["WEIGHTS_1"] = _add_accessor(doc, binary, np.zeros((len(v), 4), "<f4"), 5126, "VEC4")
+    p = _pack(tmp_path / "variants.glb", doc, binary)
+    assert validate_glb(p) == []
+    mesh, back = read_gltf_skin(p, weld=False)
+    np.testing.assert_allclose(mesh.vertices, ref_mesh.vertices, atol=0)
+    expect = np.zeros_like(w)
+    np.put_along_axis(expect, top[:, :2], q / 255.0, axis=1)
+    np.testing.assert_allclose(back.weights, expect, atol=1e-12)
+    # the same document as .gltf JSON, buffer as a data uri and as an external .bin
+    import base64
+
+    doc, binary = _unpack(good)
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(binary).decode()
+    (tmp_path / "embedded.gltf").write_text(json.dumps(doc))
+    doc["buffers"][0]["uri"] = "char%20data.bin"
+    (tmp_path / "char data.bin").write_bytes(binary)
+    (tmp_path / "external.gltf").write_text(json.dumps(doc))
+    for name in ("embedded.gltf", "external.gltf"):
+        mesh, back = read_gltf_skin(tmp_path / name, weld=False)
+        np.testing.assert_array_equal(mesh.vertices, ref_mesh.vertices)
+        np.testing.assert_array_equal(back.weights, ref.weights)
+    (tmp_path / "char data.bin").unlink()
+    with pytest.raises(PdtError, match="not found"):
+        read_gltf_skin(tmp_path / "external.gltf")
+
+
+# ---------------------------------------------------------------------------------------------
+# rig JSON
+
+
+def test_rig_json_round_trip_and_errors(tmp_path, skinned):
+    _, _, rig = skinned
+    rig = Rig(rig.names, rig.joints, [-1, 0, 1, 1, 1, -1], [True, True, False, True, True, False])
+    p = write_rig_json(tmp_path / "rig.json", rig)
+    doc = json.loads(p.read_text())
+    assert set(doc["joints"][0]) == {"name", "position", "parent", "deforming"}
+    assert doc["bones"] == [[rig.names[a], rig.names[b]] for a, b in rig.bones]
+    back = read_rig_json(p)
+    assert back.names == rig.names and back.parents.tolist() == rig.parents.tolist()
+    np.testing.assert_array_equal(back.joints, rig.joints)
+    np.testing.assert_array_equal(back.deforming, rig.deforming)
+    bad = tmp_path / "bad.json"
+    for content, match in [
+        ("{", "not valid JSON"),
+        ('{"joints": []}', "no 'joints'"),
+        ('{"joints": [{"name": "a"}]}', "lacks a name or a position"),
+        ('{"joints": [{"name": "a", "position": [0, 0, NaN]}]}', "finite"),
+        ('{"joints": [{"name": "a", "position": [0, 0, 0], "parent": "b"}]}', "unknown parent"),
+        ('{"joints": [{"name": "a", "position": [0, 0, 0]}, {"name": "a", "position": [0, 0, 0]}]}', "twice"),
+        ('{"joints": [{"name": "a", "position": [0, 0, 0], "parent": "b"}, '
+         '{"name": "b", "position": [0, 0, 0], "parent": "a"}]}', "cycle"),
+        ('{"joints": [{"name": "a", "position": [0, 0, 0]}, {"name": "b", "position": [0, 0, 0], "parent": "a"}],'
+         ' "bones": []}', "disagree"),
+    ]:
+        bad.write_text(content)
+        with pytest.raises(PdtError, match=match) as exc:
+            read_rig_json(bad)
+        assert str(bad) in _one_line(exc)
+
+
+@needs_rigs
+def test_rig_json_reads_the_oracle_joint_files():
+    stem = RIGS / "quaternius_fbx2glb" / "Dragon"
+    rig = read_rig_json(f"{stem}_joints.json")
+    _, ref = read_gltf_skin(f"{stem}.glb")
+    assert rig.names == ref.names and rig.parents.tolist() == ref.parents.tolist()
+    np.testing.assert_array_equal(rig.deforming, ref.deforming)
+
+
+# ---------------------------------------------------------------------------------------------
+# ModelsResource-RigNetv1 layout + load_rigged_shape
+
+
+def _fake_dataset(root, shape, ids=("11", "12", "13")):
+    v, f = shape
+    rig = _rig(vertices=v)
+    for sub_mesh, sub_rig in (("obj", "rig_info"), ("obj_remesh", "rig_info_remesh")):
+        (root / sub_mesh).mkdir(parents=True, exist_ok=True)
+        (root / sub_rig).mkdir(parents=True, exist_ok=True)
+        for i in ids:
+            lines = [f"v {a:.6f} {b:.6f} {c:.6f}" for a, b, c in v]
+            lines += ["vt 0 0", "vt 1 0", "vt 0 1"]  # texture coordinates must not split vertices
+            lines += [f"f {a + 1}/1 {b + 1}/2 {c + 1}/3" for a, b, c in f]
+            (root / sub_mesh / f"{i}.obj").write_text("\n".join(lines) + "\n")
+            write_rignet(root / sub_rig / f"{i}.txt", rig)
+    (root / "train_final.txt").write_text("11\n12\n")
+    (root / "val_final.txt").write_text("13\n\n")
+    (root / "test_final.txt").write_text("13\n")
+    return rig
+
+
+def test_rignet_dataset_layout(tmp_path, shape):
+    root = tmp_path / "ModelsResource-RigNetv1"
+    _fake_dataset(root, shape)
+    train = rignet_dataset(root)
+    assert train == [(root / "obj_remesh" / "11.obj", root / "rig_info_remesh" / "11.txt"),
+                     (root / "obj_remesh" / "12.obj", root / "rig_info_remesh" / "12.txt")]
+    assert rignet_dataset(root, "val", remesh=False) == [(root / "obj" / "13.obj", root / "rig_info" / "13.txt")]
+    assert len(rignet_dataset(root, "test")) == 1
+    with pytest.raises(PdtError, match="split 'dev'"):
+        rignet_dataset(root, "dev")
+    with pytest.raises(PdtError, match="dataset folder not found"):
+        rignet_dataset(tmp_path / "nowhere")
+    (root / "train_final.txt").write_text("11\n12\n98\n99\n")
+    with pytest.raises(PdtError, match=r"2 of 4 ids lack their files \(first missing: .*98\.obj\)") as exc:
+        rignet_dataset(root)
+    _one_line(exc)
+    (root / "rig_info_remesh" / "13.txt").unlink()
+    with pytest.raises(PdtError, match="1 of 1 ids.*13.txt"):
+        rignet_dataset(root, "test")
+    (root / "test_final.txt").unlink()
+    with pytest.raises(PdtError, match="split file not found"):
+        rignet_dataset(root, "test", remesh=False)
+    import shutil
+
+    shutil.rmtree(root / "obj")
+    with pytest.raises(PdtError, match="obj: folder not found"):
+        rignet_dataset(root, "val", remesh=False)
+
+
+def test_load_rigged_shape(tmp_path, shape, skinned):
+    v, f, rig = skinned
+    root = tmp_path / "ds"
+    _fake_dataset(root, shape)
+    mesh_path, rig_path = rignet_dataset(root)[0]
+    mesh, r = load_rigged_shape(mesh_path, rig_path)
+    assert isinstance(mesh, Mesh) and mesh.vertices.shape == v.shape  # vt did not split vertices
+    np.testing.assert_array_equal(mesh.faces, f)
+    np.testing.assert_allclose(mesh.vertices, v, atol=1e-6)
+    assert r.names == rig.names and r.weights.shape == (len(v), len(rig.names))
+    glb = write_glb(tmp_path / "c.glb", v, f, rig)
+    mesh, r = load_rigged_shape(glb)
+    assert len(mesh.vertices) == len(v) and r.names == rig.names
+    write_rig_json(tmp_path / "r.json", rig)
+    _, r = load_rigged_shape(mesh_path, tmp_path / "r.json")
+    assert r.weights is None and r.names == rig.names
+    with pytest.raises(PdtError, match="needs a rig file"):
+        load_rigged_shape(mesh_path, None)
+    with pytest.raises(PdtError, match="carries its own skin"):
+        load_rigged_shape(glb, rig_path)
+    with pytest.raises(PdtError, match="unknown rig file type"):
+        load_rigged_shape(mesh_path, tmp_path / "r.yaml")
+    small = Rig(rig.names, rig.joints, rig.parents, None, rig.weights[:10])
+    write_rignet(tmp_path / "small.txt", small)
+    _, r = load_rigged_shape(mesh_path, tmp_path / "small.txt")  # fewer skin lines: zero rows
+    assert r.weights.shape[0] == len(v) and (r.weights[10:] == 0).all()
+    with pytest.raises(PdtError, match="not found"):
+        load_rigged_shape(tmp_path / "none.obj", rig_path)
+
+
+# ---------------------------------------------------------------------------------------------
+# optional: Blender imports our GLB
+
+
+def test_blender_imports_our_glb(tmp_path, skinned):
+    bpy = pytest.importorskip("bpy")
+    v, f, rig = skinned
+    p = write_glb(tmp_path / "char.glb", v, f, rig)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=str(p))
+    arm = [o for o in bpy.context.scene.objects if o.type == "ARMATURE"]
+    # (the importer may add an "Icosphere" bone display shape: take the mesh node we wrote)
+    meshes = [o for o in bpy.context.scene.objects if o.type == "MESH" and o.name.startswith("Mesh")]
+    assert len(arm) == 1 and len(meshes) == 1
+    assert sorted(b.name for b in arm[0].data.bones) == sorted(rig.names)
+    heads = {b.name: np.array(b.head_local) for b in arm[0].data.bones}
+    # Blender converts glTF's y-up to z-up: (x, y, z) -> (x, -z, y)
+    for name, j in zip(rig.names, rig.joints):
+        np.testing.assert_allclose(heads[name], [j[0], -j[2], j[1]], atol=1e-5)
+    parents = {b.name: (b.parent.name if b.parent else None) for b in arm[0].data.bones}
+    assert parents == {n: (rig.names[p] if p >= 0 else None) for n, p in zip(rig.names, rig.parents)}
+    obj = meshes[0]
+    assert {g.name for g in obj.vertex_groups} <= set(rig.names)
+    assert any(m.type == "ARMATURE" and m.object == arm[0] for m in obj.modifiers)
+    group_names = {g.index: g.name for g in obj.vertex_groups}
+    sums = np.array([sum(g.weight for g in vert.groups) for vert in obj.data.vertices])
+    assert len(sums) == len(v)
+    np.testing.assert_allclose(sums, 1.0, atol=1e-5)
+    vert0 = obj.data.vertices[0]
+    got = {group_names[g.group]: g.weight for g in vert0.groups if g.weight > 0}
+    want = {rig.names[k]: x for k, x in enumerate(_top4(rig.weights)[0]) if x > 0}
+    assert got.keys() == want.keys()
+    np.testing.assert_allclose([got[k] for k in want], list(want.values()), atol=1e-5)
