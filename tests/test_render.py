@@ -1,0 +1,164 @@
+"""Static pictures (pdt.viz.render): PNG and GIF of the requested size, not blank, and
+different for different inputs; the side-by-side comparison and the report helper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from pdt.errors import PdtError
+from pdt.geometry.io import Mesh, save_mesh, save_points_ply
+from pdt.viz.render import compare, embed_png_markdown, parse_view, render, report_figure
+from pdt.viz.scene import Scene
+
+Image = pytest.importorskip("PIL.Image", reason="rendering needs pillow")
+pytest.importorskip("matplotlib", reason="rendering needs matplotlib")
+
+
+def write_sample_dir(out: Path, shape: str = "box", records: int = 5, n: int = 300, seed: int = 0) -> Path:
+    """A synthetic `pdt sample` output: surface points moving to the shape's vertices."""
+    rng = np.random.default_rng(seed)
+    mesh = trimesh.creation.box((1.0, 0.6, 0.8)) if shape == "box" else trimesh.creation.icosphere(1, radius=0.5)
+    ref, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    corners = np.asarray(mesh.vertices, dtype=np.float64)
+    labels = np.argmin(((ref[:, None] - corners[None]) ** 2).sum(-1), axis=1)
+    final = corners[labels] + 0.01 * rng.standard_normal(ref.shape)
+    ts = np.linspace(1000, 0, records).astype(np.int64)
+    xs = np.stack([final + (t / 1000) * rng.standard_normal(ref.shape) for t in ts]).astype(np.float32)
+    out.mkdir(parents=True, exist_ok=True)
+    save_points_ply(out / "points.ply", final, {"ref_x": ref[:, 0], "ref_y": ref[:, 1], "ref_z": ref[:, 2],
+                                                "cluster": labels})
+    save_points_ply(out / "structure.ply", corners, {"size": np.bincount(labels, minlength=len(corners))})
+    with open(out / "trajectory.npz", "wb") as f:
+        np.savez_compressed(f, t=ts, x=xs, x0=xs, reference=ref.astype(np.float32))
+    return out
+
+
+def write_mesh(path: Path, shape: str) -> Path:
+    m = trimesh.creation.box((1.0, 0.6, 0.8)) if shape == "box" else trimesh.creation.icosphere(2, radius=0.5)
+    return save_mesh(path, Mesh(np.asarray(m.vertices), np.asarray(m.faces)))
+
+
+def pixels(path: Path) -> np.ndarray:
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGB")).astype(np.float64)
+
+
+def assert_not_blank(img: np.ndarray, min_drawn: float = 0.01) -> None:
+    assert img.std() > 5.0, f"blank picture (std {img.std():.2f})"
+    background = np.median(img.reshape(-1, 3), axis=0)
+    drawn = (np.abs(img - background).sum(axis=2) > 30).mean()
+    assert drawn > min_drawn, f"only {drawn:.2%} of the picture is drawn"
+
+
+def differs(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether at least 0.2% of the pixels changed visibly."""
+    return (np.abs(a - b).sum(axis=2) > 30).mean() > 0.002
+
+
+def test_png_size_not_blank_and_differs(tmp_path):
+    box, sphere = write_mesh(tmp_path / "box.obj", "box"), write_mesh(tmp_path / "sphere.obj", "sphere")
+    a = render([box], tmp_path / "a.png", size=(333, 217))
+    b = render([sphere], tmp_path / "b.png", size="333x217")
+    with Image.open(a) as im:
+        assert im.size == (333, 217) and im.format == "PNG"
+    pa, pb = pixels(a), pixels(b)
+    assert pb.shape == (217, 333, 3)
+    assert_not_blank(pa)
+    assert_not_blank(pb)
+    assert differs(pa, pb)
+    # the view changes the picture; so does the wireframe
+    c = pixels(render([box], tmp_path / "c.png", size=(333, 217), view="top"))
+    assert differs(pa, c)
+    d = pixels(render([box], tmp_path / "d.png", size=(333, 217), view=(10, 30), wireframe=True))
+    assert differs(pa, d)
+
+
+def test_png_of_sample_dir_and_layers(tmp_path):
+    d = write_sample_dir(tmp_path / "s")
+    full = pixels(render([d], tmp_path / "full.png", size=(240, 180), title="sample"))
+    assert full.shape == (180, 240, 3)
+    assert_not_blank(full)
+    noise = pixels(render([d], tmp_path / "noise.png", size=(240, 180), title="sample", frame=0))
+    assert differs(full, noise)
+    only = pixels(render([d], tmp_path / "only.png", size=(240, 180), title="sample", only=["structure points"]))
+    assert differs(full, only)
+    with pytest.raises(PdtError, match="frame"):
+        render([d], tmp_path / "bad.png", frame=99)
+    with pytest.raises(PdtError, match="no layer"):
+        render([d], tmp_path / "bad.png", only=["bogus"])
+
+
+def test_gif_trajectory(tmp_path):
+    a = render([write_sample_dir(tmp_path / "a", "box")], tmp_path / "a.gif", size=(200, 150), fps=10)
+    b = render([write_sample_dir(tmp_path / "b", "sphere", seed=1)], tmp_path / "b.gif", size=(200, 150))
+    frames = {}
+    for name, path in (("a", a), ("b", b)):
+        with Image.open(path) as im:
+            assert im.format == "GIF" and im.size == (200, 150) and im.n_frames == 5
+            seq = []
+            for i in range(im.n_frames):
+                im.seek(i)
+                seq.append(np.asarray(im.convert("RGB")).astype(np.float64))
+            frames[name] = seq
+    for seq in frames.values():
+        for f in seq:
+            assert f.shape == (150, 200, 3)
+            assert_not_blank(f, min_drawn=0.005)  # points only: sparse
+        assert differs(seq[0], seq[-1])  # noise -> structure
+    assert differs(frames["a"][-1], frames["b"][-1])
+    # max_frames keeps the first and the last record
+    c = render([tmp_path / "a"], tmp_path / "c.gif", size=(120, 90), max_frames=2)
+    with Image.open(c) as im:
+        assert im.n_frames == 2
+
+
+def test_compare_and_report_figure(tmp_path):
+    box, sphere = write_mesh(tmp_path / "box.obj", "box"), write_mesh(tmp_path / "sphere.obj", "sphere")
+    s = Scene()
+    s.add_mesh("mesh", np.asarray(trimesh.creation.box().vertices) * 0.4, np.asarray(trimesh.creation.box().faces))
+    s.add_points("keypoints", np.asarray(trimesh.creation.box().vertices) * 0.4, size=2.0, style="spheres")
+    out = compare([("qem", [box]), ("pdt", [sphere]), ("arrays", s)], tmp_path / "cmp.png", size=(501, 203),
+                  title="remeshing")
+    img = pixels(out)
+    assert img.shape == (203, 501, 3)
+    assert_not_blank(img)
+    thirds = [img[:, k * 167:(k + 1) * 167] for k in range(3)]
+    assert differs(thirds[0], thirds[1]) and differs(thirds[1], thirds[2])
+
+    # in-memory meshes, as the evaluation has them
+    sph = trimesh.creation.icosphere(1)
+    one = compare([("a", Mesh(np.asarray(sph.vertices), np.asarray(sph.faces)))], tmp_path / "one.png", size=(100, 90))
+    assert_not_blank(pixels(one))
+    with pytest.raises(PdtError, match="nothing to draw"):
+        render([box], tmp_path / "none.png", hide=["mesh"])
+
+    report = tmp_path / "reports" / "remesh.md"
+    report.parent.mkdir()
+    line = report_figure(report, "shape 1: box", [box], size=(160, 120), view="front")
+    assert line == "![shape 1: box](remesh_figures/shape_1_box.png)"
+    assert (report.parent / "remesh_figures" / "shape_1_box.png").is_file()
+    line = report_figure(report, "methods", figures=[("a", [box]), ("b", [sphere])], size=(320, 120))
+    assert line.endswith("(remesh_figures/methods.png)")
+    assert embed_png_markdown(tmp_path / "x y.png", report, "a [b]") == "![a (b)](<../x y.png>)"
+
+
+def test_render_errors(tmp_path):
+    box = write_mesh(tmp_path / "box.obj", "box")
+    with pytest.raises(PdtError, match="trajectory"):
+        render([box], tmp_path / "x.gif")
+    with pytest.raises(PdtError, match=".png or .gif"):
+        render([box], tmp_path / "x.jpg")
+    with pytest.raises(PdtError, match="view"):
+        render([box], tmp_path / "x.png", view="sideways")
+    with pytest.raises(PdtError, match="size"):
+        render([box], tmp_path / "x.png", size=(4, 4))
+    with pytest.raises(PdtError, match="size"):
+        render([box], tmp_path / "x.png", size="big")
+    assert parse_view("10,-20") == (10.0, -20.0) and parse_view("front") == (0.0, -90.0)
+    assert not (tmp_path / "x.png").exists()
+    # nothing half-written is left behind by a failing render
+    assert [p.name for p in tmp_path.iterdir()] == ["box.obj"]
