@@ -12,3 +12,14 @@ def trained_tiny(tmp_path_factory):
     cfg = load_config("tiny", ["train.max_minutes=2"])
     path = api.train(cfg, tmp_path_factory.mktemp("tiny"), progress=False)
     return path, api.load(path), procedural_shapes(cfg.data.num_shapes, cfg.data.seed)
+
+
+@pytest.fixture(scope="session")
+def trained_joints(tmp_path_factory):
+    """(checkpoint path, loaded model, its training characters as (Shape, Rig)): the tiny-joints
+    preset on three fixed procedural characters, <= 2.5 minutes of training."""
+    from pdt.data.characters import characters
+
+    cfg = load_config("tiny-joints", ["train.max_minutes=2.5"])
+    path = api.train(cfg, tmp_path_factory.mktemp("joints"), progress=False)
+    return path, api.load(path), characters(cfg.data.num_shapes, cfg.data.seed)

@@ -116,5 +116,19 @@ def test_inward_push_moves_toward_medial_axis(cube):
     x0 = torch.as_tensor(p * SCALE, dtype=torch.float64)[None]
     depth = lambda x: np.sqrt(cube.closest((x[0] / SCALE).numpy())[1])  # noqa: E731
     plain = depth(run(d, x0, None)).mean()
-    guided = depth(run(d, x0, InwardGuidance(cube, SCALE, rho=0.1, t_max=100, push=0.01))).mean()
+    guided = depth(run(d, x0, InwardGuidance(cube, SCALE, rho=0.1, t_max=100, push=0.01, band=None))).mean()
     assert guided > plain + 0.01
+
+
+def test_inward_band_leaves_deep_points_alone(cube):
+    # targets 0.05 deep: outside the default 0.02 band nothing pushes them; with a wider band they move
+    d = Diffusion(get_schedule("exponential", 1000))
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-0.2, 0.2, (100, 3))
+    p[:, 0] = 0.25
+    x0 = torch.as_tensor(p * SCALE, dtype=torch.float64)[None]
+    plain = run(d, x0, None)
+    banded = run(d, x0, InwardGuidance(cube, SCALE, rho=0.1, t_max=100, push=0.01, band=0.02))
+    wide = run(d, x0, InwardGuidance(cube, SCALE, rho=0.1, t_max=100, push=0.01, band=0.1))
+    assert torch.allclose(banded, plain)
+    assert (wide - plain).abs().max() > 0.01

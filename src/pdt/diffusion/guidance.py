@@ -51,12 +51,19 @@ class SurfaceGuidance(_Base):
 class InwardGuidance(_Base):
     push: float = 0.01  # inward step length (unit-box frame) per unit of rho, for points inside
     margin: float = 0.005  # depth below the surface that outside points are pulled to
+    # only inside points shallower than this are pushed (None: every inside point). Pushing deep
+    # points too drags every joint toward the medial axis by ~t_max * rho * push and merges
+    # neighbouring joints (measured on procedural characters: recall 0.30 vs 0.70 on a bird).
+    band: float | None = 0.02
 
     def grad_x0(self, x0_hat: torch.Tensor) -> torch.Tensor:
         p = self._unit(x0_hat)
         c, n = self.surface.closest_with_normals(p)
         inside = self.surface.inside(p)[:, None]
-        # inside: move along -n (the gradient of E = push * <n, x> is push * n);
+        if self.band is not None:
+            shallow = (np.linalg.norm(p - c, axis=1) < self.band)[:, None]
+            n = np.where(shallow, n, 0.0)
+        # inside (and shallow): move along -n (the gradient of E = push * <n, x> is push * n);
         # outside: pull to the point `margin` below the surface.
         g_unit = np.where(inside, self.push * n, 2.0 * (p - (c - self.margin * n)))
         return self._back(g_unit, x0_hat)  # diffusion frame: 2 (x - target) there is s * (unit-frame value)

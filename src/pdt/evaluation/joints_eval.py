@@ -67,12 +67,12 @@ def measure(joints: np.ndarray, bones: np.ndarray | None, shape, rig, o: JointsE
     from pdt.evaluation.joint_metrics import bone_metrics, joint_metrics
 
     m = joint_metrics(joints, shape.targets, tolerance=o.tolerance)
-    out = {"CD-J2J": m["cd_j2j"], "IoU": m["iou"], "precision": m["precision"], "recall": m["recall"],
+    out = {"CD-J2J": m["CD-J2J"], "IoU": m["IoU"], "precision": m["precision"], "recall": m["recall"],
            "#joints": float(len(joints)), "#true": float(len(shape.targets))}
     gj, gb = _gt_bones(rig)
     if bones is not None and len(bones) and len(gb):
         b = bone_metrics(joints, bones, gj, gb)
-        out["CD-J2B"], out["CD-B2B"] = b["cd_j2b"], b["cd_b2b"]
+        out["CD-J2B"], out["CD-B2B"] = b["CD-J2B"], b["CD-B2B"]
     else:
         out["CD-J2B"] = out["CD-B2B"] = float("nan")
     return out

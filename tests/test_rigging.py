@@ -1,0 +1,183 @@
+"""Rigging end to end: a learning test on procedural characters, the `pdt rig` CLI (GLB, RigNet,
+JSON), bad inputs, the rigged-data loader against the shipped oracle, and `pdt evaluate joints`."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from pdt import api
+from pdt.cli import main
+from pdt.data.rigged import rigged_characters
+from pdt.evaluation.joint_metrics import joint_metrics
+from pdt.geometry.io import Mesh, save_mesh
+from pdt.geometry.proximity import SurfaceQuery
+from pdt.models.denoiser import Denoiser
+from pdt.rigging.io import read_gltf_skin, read_rig_json, read_rignet, validate_glb
+
+RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
+needs_rigs = pytest.mark.skipif(not (RIGS / "manifest.csv").is_file(), reason=f"shared rigs not found at {RIGS}")
+
+
+def predict(model, shape, sga, seed=0):
+    res = api.sample(model, Mesh(shape.vertices, shape.faces), sga=sga, seed=seed)
+    return res, joint_metrics(res.structure, shape.targets)
+
+
+# --- learning ------------------------------------------------------------------------------------
+
+def test_learns_joints_of_training_characters(trained_joints):
+    """Asserted without SGA, where an untrained network predicts nothing (its points never clump);
+    with inward SGA as well, where SGA alone already makes some clumps inside the body (an untrained
+    network scores IoU ~0.4 there), so the bar is relative to that control."""
+    _, model, chars = trained_joints
+    torch.manual_seed(0)
+    untrained = api.PDTModel(model.config, Denoiser(model.config.model).eval(), model.diffusion, 0, model.device)
+    plain, guided, control = [], [], []
+    for i, (shape, _) in enumerate(chars):
+        _, m = predict(model, shape, "none", seed=i)
+        res, g = predict(model, shape, "inward", seed=i)
+        _, u = predict(untrained, shape, "inward", seed=i)
+        _, u0 = predict(untrained, shape, "none", seed=i)
+        print(f"{shape.name}: {m['num_truth']} joints, step {model.step}; no SGA: {m['num_pred']} predicted, "
+              f"IoU {m['IoU']:.2f}; inward SGA: IoU {g['IoU']:.2f}, CD-J2J {g['CD-J2J']:.4f}; untrained + SGA: "
+              f"IoU {u['IoU']:.2f}, CD-J2J {u['CD-J2J']:.4f}; untrained, no SGA: IoU {u0['IoU']:.2f}")
+        assert SurfaceQuery(shape.vertices, shape.faces).inside(res.structure).all(), "inward SGA leaves joints inside"
+        assert m["IoU"] >= 0.4, m
+        assert u0["IoU"] < 0.1, u0
+        plain.append(m["IoU"])
+        guided.append((g["IoU"], g["CD-J2J"]))
+        control.append((u["IoU"], u["CD-J2J"]))
+    guided, control = np.array(guided), np.array(control)
+    assert np.mean(plain) >= 0.5, plain
+    assert guided[:, 0].mean() >= 0.6 and guided[:, 0].mean() >= control[:, 0].mean() + 0.2, (guided, control)
+    assert guided[:, 1].mean() <= 0.6 * control[:, 1].mean(), (guided, control)
+
+
+# --- the CLI -------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def character_file(tmp_path_factory, trained_joints):
+    shape = trained_joints[2][2][0]
+    path = tmp_path_factory.mktemp("char") / "serpent.obj"
+    save_mesh(path, Mesh(shape.vertices * 100.0, shape.faces))  # in centimetres: rig in the input's frame
+    return path, shape
+
+
+def test_cli_rig_glb(tmp_path, trained_joints, character_file, capsys):
+    ckpt = trained_joints[0]
+    path, shape = character_file
+    out = tmp_path / "rig.glb"
+    assert main(["rig", str(path), "--checkpoint", str(ckpt), "-o", str(out), "--quiet"]) == 0
+    assert validate_glb(out) == []
+    mesh, rig = read_gltf_skin(out, weld=False)
+    assert len(mesh.vertices) == len(shape.vertices)
+    rig.validate_tree()
+    assert rig.weights.shape == (len(mesh.vertices), len(rig.joints))
+    np.testing.assert_allclose(rig.weights.sum(1), 1.0, atol=1e-5)
+    # joints come back in the input's (centimetre) frame and inside the body
+    assert SurfaceQuery(mesh.vertices, mesh.faces).inside(rig.joints).all()
+    m = joint_metrics(rig.joints / 100.0, shape.targets)
+    assert m["IoU"] >= 0.35, m
+    assert (tmp_path / "rig.joints.ply").is_file()
+
+
+def test_cli_rig_rignet_and_json_from_given_joints(tmp_path, character_file):
+    path, shape = character_file
+    joints = tmp_path / "joints.npy"
+    np.save(joints, shape.targets * 100.0)
+    txt, js = tmp_path / "rig.txt", tmp_path / "rig.json"
+    assert main(["rig", str(path), "--joints", str(joints), "-o", str(txt), "--quiet"]) == 0
+    assert main(["rig", str(path), "--joints", str(joints), "-o", str(js), "--quiet"]) == 0
+    rig = read_rignet(txt)
+    assert len(rig.joints) == len(shape.targets) and (rig.parents < 0).sum() == 1
+    assert (tmp_path / "rig.obj").is_file()  # the mesh the skin lines index
+    np.testing.assert_allclose(rig.weights.sum(1), 1.0, atol=1e-6)
+    rj = read_rig_json(js)
+    np.testing.assert_allclose(np.sort(rj.joints, axis=0), np.sort(shape.targets * 100.0, axis=0), atol=1e-9)
+
+
+def _tube_mesh(parts: int, open_top: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    meshes = [trimesh.creation.capsule(height=0.6, radius=0.08, count=[16, 16]) for _ in range(parts)]
+    for k, m in enumerate(meshes):
+        m.apply_translation([0.4 * k, 0, 0])
+    m = trimesh.util.concatenate(meshes)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    if open_top:
+        f = f[v[f].mean(1)[:, 2] < 0.35]  # cut the top caps off: an open mesh
+    return v, f
+
+
+@pytest.mark.parametrize("case", ["open", "components"])
+def test_cli_rig_open_and_multi_part_meshes(tmp_path, case):
+    v, f = _tube_mesh(3 if case == "components" else 1, open_top=case == "open")
+    mesh = tmp_path / "m.obj"
+    save_mesh(mesh, Mesh(v, f))
+    joints = np.array([[0.4 * k, 0, z] for k in range(3 if case == "components" else 1) for z in (-0.2, 0.0, 0.2)])
+    jp = tmp_path / "j.npy"
+    np.save(jp, joints)
+    out = tmp_path / "r.glb"
+    assert main(["rig", str(mesh), "--joints", str(jp), "-o", str(out), "--quiet"]) == 0
+    assert validate_glb(out) == []
+
+
+@pytest.mark.parametrize("bad", ["point-cloud", "empty", "nan-joints", "wrong-suffix", "regression-ckpt-missing"])
+def test_cli_rig_bad_input(tmp_path, bad, capsys, trained_joints):
+    out = tmp_path / "o.glb"
+    v, f = _tube_mesh(1)
+    mesh = tmp_path / "m.obj"
+    save_mesh(mesh, Mesh(v, f))
+    args = ["rig", str(mesh), "--checkpoint", str(trained_joints[0]), "-o", str(out), "--quiet"]
+    if bad == "point-cloud":
+        np.save(tmp_path / "p.npy", v)
+        args[1] = str(tmp_path / "p.npy")
+    elif bad == "empty":
+        (tmp_path / "e.obj").write_text("")
+        args[1] = str(tmp_path / "e.obj")
+    elif bad == "nan-joints":
+        np.save(tmp_path / "j.npy", np.full((3, 3), np.nan))
+        args[2:4] = ["--joints", str(tmp_path / "j.npy")]
+    elif bad == "wrong-suffix":
+        args[5] = str(tmp_path / "o.xyz")
+    else:
+        args[3] = str(tmp_path / "missing.safetensors")
+    assert main(args) == 1
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("note: ")]
+    assert len(err) == 1 and err[0].startswith("pdt: error:"), err
+    assert not out.exists()
+    if bad == "point-cloud":  # the joints are still predicted and written
+        assert (tmp_path / "o.joints.ply").is_file()
+
+
+# --- real rigs -----------------------------------------------------------------------------------
+
+@needs_rigs
+def test_rigged_loader_matches_oracle_deforming_joints():
+    chars = rigged_characters(RIGS, split="test", test_fraction=1.0)
+    assert len(chars) == 70
+    from pdt.geometry.normalize import fit_unit_box
+    from pdt.rigging.rig import merge_close_joints
+
+    for shape, _ in chars[:10]:
+        stem = RIGS / Path(shape.name).parent / Path(shape.name).name
+        doc = json.loads(Path(f"{stem}_joints.json").read_text())
+        joints = doc["joints"] if isinstance(doc, dict) else doc
+        pos = np.array([j["position"] if "position" in j else j["pos"] for j in joints if j["deforming"]])
+        bind = trimesh.load(f"{stem}_bind.obj", process=False, force="mesh")
+        norm = fit_unit_box(np.asarray(bind.vertices))
+        expected, _ = merge_close_joints(norm.apply(pos), 0.0025)
+        np.testing.assert_allclose(shape.targets, expected, atol=1e-6)
+        assert np.abs(shape.vertices).max() <= 0.5 + 1e-9
+
+
+@needs_rigs
+def test_cli_evaluate_joints(tmp_path, trained_joints, capsys):
+    report = tmp_path / "joints.md"
+    assert main(["evaluate", "joints", "--data", str(RIGS), "--checkpoint", str(trained_joints[0]),
+                 "--limit", "2", "--steps", "100", "-o", str(report), "--quiet"]) == 0
+    text = report.read_text()
+    assert "| pdt |" in text and "| skeleton |" in text and "CD-J2J" in text
+    rows = report.with_suffix(".csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 2
