@@ -23,3 +23,14 @@ def trained_joints(tmp_path_factory):
     cfg = load_config("tiny-joints", ["train.max_minutes=2.5"])
     path = api.train(cfg, tmp_path_factory.mktemp("joints"), progress=False)
     return path, api.load(path), characters(cfg.data.num_shapes, cfg.data.seed)
+
+
+@pytest.fixture(scope="session")
+def trained_lines(tmp_path_factory):
+    """(checkpoint path, loaded model, its training garments): the tiny-lines preset on three fixed
+    procedural garments, <= 2 minutes of training."""
+    from pdt.data.procedural_garments import garment_shapes_procedural
+
+    cfg = load_config("tiny-lines", ["train.max_minutes=2"])
+    path = api.train(cfg, tmp_path_factory.mktemp("lines"), progress=False)
+    return path, api.load(path), garment_shapes_procedural(cfg.data.num_shapes, cfg.data.seed)

@@ -1,9 +1,9 @@
 """pdt: Point Distribution Transformation with diffusion models.
 
-Public API: `pdt.train`, `pdt.load`, `pdt.sample`, `pdt.remesh`, `pdt.rig` (see `pdt.api`). Imported lazily, so that
+Public API: `pdt.train`, `pdt.load`, `pdt.sample`, `pdt.remesh`, `pdt.rig`, `pdt.extract_lines` (see `pdt.api`). Imported lazily, so that
 `import pdt.geometry` does not pull in torch.
 """
-__all__ = ["train", "load", "sample", "remesh", "rig"]
+__all__ = ["train", "load", "sample", "remesh", "rig", "extract_lines"]
 __version__ = "0.1.0"
 
 

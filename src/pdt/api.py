@@ -40,6 +40,14 @@ def rig(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
     return _rig(mesh, model=model, **kwargs)
 
 
+def extract_lines(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
+    """Feature lines of a garment mesh (see `pdt.apps.lines.extract_lines`); `model` None needs points=..."""
+    from pdt.apps.lines import extract_lines as _extract
+
+    mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
+    return _extract(mesh, model=model, **kwargs)
+
+
 def train(config: Config | str, out_dir: str | Path, *, overrides: list[str] | None = None, resume: bool = False,
           device: str = "cpu", progress: bool = True) -> Path:
     """Train a model; returns the path of the final checkpoint (out_dir/checkpoint.safetensors)."""

@@ -199,6 +199,73 @@ def _evaluate_joints(a: argparse.Namespace) -> int:
     return 0
 
 
+def _lines(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.apps.lines import LINE_FORMATS, extract_lines
+    from pdt.geometry.io import load_mesh, load_points_ply, save_points_ply
+    from pdt.lines.polylines import write_polylines
+
+    out = Path(a.out)
+    if out.suffix.lower() not in LINE_FORMATS:
+        raise PdtError(f"-o {out}: the output must end in {', '.join(LINE_FORMATS)}")
+    if not out.parent.is_dir():
+        raise PdtError(f"-o {out}: directory {out.parent} does not exist")
+    mesh = load_mesh(a.input)
+    given = None
+    if a.points_file:
+        given = (load_points_ply(a.points_file)[0] if a.points_file.lower().endswith(".ply")
+                 else load_mesh(a.points_file).vertices)
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint and given is None else None
+    res = extract_lines(mesh, model=model, points=given, num_points=a.points, steps=a.steps, seed=a.seed,
+                        progress=not a.quiet)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    pp = out.with_suffix(".points.ply")
+    save_points_ply(pp, res.points)
+    write_polylines(out, res.polylines)
+    closed = sum(pl.closed for pl in res.polylines)
+    print(f"{len(res.raw_points)} points -> {len(res.points)} line points -> {len(res.polylines)} polylines "
+          f"({closed} closed); wrote {out} and {pp}")
+    return 0
+
+
+def _evaluate_lines(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.data.garments import garment_shapes
+    from pdt.evaluation.lines_eval import LinesEvalOptions, evaluate
+
+    shapes = garment_shapes(a.data, seed=a.seed)[: a.limit or None]
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
+    methods = (["pdt"] if model else []) + list(a.baseline or ["sharp"])
+    o = LinesEvalOptions(points=a.points or [model.config.data.num_points if model else 2048], steps=a.steps,
+                         seed=a.seed)
+    report = Path(a.out)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    means = evaluate(shapes, methods, model, o, report, progress=not a.quiet, source=str(a.data))
+    print(report.read_text())
+    print(f"wrote {report} and {report.with_suffix('.csv')} ({len(shapes)} garments, methods {', '.join(means)})")
+    return 0
+
+
+def _view(a: argparse.Namespace) -> int:
+    from pdt.viz.viewer import view
+
+    out = view(a.files, a.out, layout=a.layout, title=a.title)
+    print(f"wrote {out} (open it in a browser; it needs no network)")
+    return 0
+
+
+def _render(a: argparse.Namespace) -> int:
+    from pdt.viz.render import compare, render
+
+    if a.compare:
+        out = compare([(Path(f).name, [f]) for f in a.files], a.out, view=a.view, size=a.size)
+    else:
+        out = render(a.files, a.out, view=a.view, size=a.size, layout=a.layout, x0=a.x0, fit=a.fit)
+    print(f"wrote {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pdt.config import preset_names
 
@@ -270,6 +337,44 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(fn=_rig)
 
+    ln = sub.add_parser("lines", help="garment mesh -> seam and boundary polylines", description=(
+        "Move surface samples onto the garment's seams and boundaries with PDT (surface SGA), deduplicate them "
+        "and connect them into polylines (closed loops for openings). Writes OBJ with l elements, PLY with edges "
+        "or JSON, and the line points as OUT.points.ply."))
+    ln.add_argument("input")
+    ln.add_argument("-o", "--out", required=True, help="OUT.obj, OUT.ply or OUT.json")
+    ln.add_argument("--checkpoint", default=None, help="a lines checkpoint (e.g. pdt train paper-lines)")
+    ln.add_argument("--points-file", default=None, help="connect these line points instead of running PDT")
+    ln.add_argument("--points", type=int, default=None, help="reference points N (default: the checkpoint's)")
+    ln.add_argument("--steps", type=int, default=None)
+    ln.add_argument("--seed", type=int, default=0)
+    ln.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    ln.add_argument("--quiet", action="store_true")
+    ln.set_defaults(fn=_lines)
+
+    v = sub.add_parser("view", help="one self-contained interactive HTML view of pdt outputs", description=(
+        "Write one HTML file (three.js inlined, no network at view time) showing the given outputs with layer "
+        "toggles, orbit/pan/zoom and a time slider over a recorded trajectory. Accepts pdt sample output "
+        "folders, meshes (with their .keypoints.ply), rigs (.glb, .json, RigNet .txt) and feature lines."))
+    v.add_argument("files", nargs="+")
+    v.add_argument("-o", "--out", required=True, help="VIEW.html")
+    v.add_argument("--layout", default="side", choices=["side", "overlay"], help="several meshes: side by side or overlaid")
+    v.add_argument("--title", default=None)
+    v.set_defaults(fn=_view)
+
+    rd = sub.add_parser("render", help="static pictures (PNG, trajectory GIF, comparisons)", description=(
+        "Draw pdt outputs off-screen with matplotlib: a PNG from a chosen view, a GIF of a recorded trajectory "
+        "(OUT.gif), or with --compare one panel per file side by side."))
+    rd.add_argument("files", nargs="+")
+    rd.add_argument("-o", "--out", required=True, help="OUT.png or OUT.gif")
+    rd.add_argument("--view", default="iso", help="iso, front, back, left, right, top, bottom or ELEV,AZIM")
+    rd.add_argument("--size", default="800x600", help="WxH in pixels")
+    rd.add_argument("--layout", default="side", choices=["side", "overlay"])
+    rd.add_argument("--x0", action="store_true", help="trajectory: draw the x0 estimate instead of x_t")
+    rd.add_argument("--fit", default="final", choices=["final", "all"], help="trajectory framing")
+    rd.add_argument("--compare", action="store_true", help="one panel per file, side by side")
+    rd.set_defaults(fn=_render)
+
     e = sub.add_parser("evaluate", help="evaluate against baselines", description="Evaluate a task against baselines.")
     esub = e.add_subparsers(dest="task", required=True)
     er = esub.add_parser("remesh", help="remeshing, paper Table 1", description=(
@@ -307,6 +412,22 @@ def build_parser() -> argparse.ArgumentParser:
     ej.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ej.add_argument("--quiet", action="store_true")
     ej.set_defaults(fn=_evaluate_joints)
+    el = esub.add_parser("lines", help="garment feature lines (paper 6.4.4)", description=(
+        "Extract the feature lines of every GarmentCode garment in --data with PDT (given --checkpoint, at each "
+        "--points N: the density test) and the classical sharp-edge baseline, and write a markdown report with "
+        "a per-shape CSV beside it."))
+    el.add_argument("--data", required=True, help="folder of garments (*_sim_segmentation.txt beside each mesh)")
+    el.add_argument("--checkpoint", default=None, help="a lines checkpoint")
+    el.add_argument("--baseline", action="append", choices=["sharp"], help="classical baselines (default: sharp)")
+    el.add_argument("--points", type=int, nargs="+", default=None,
+                    help="PDT reference-point counts, e.g. 2048 4096 8192 (default: the checkpoint's)")
+    el.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
+    el.add_argument("--limit", type=int, default=0)
+    el.add_argument("--steps", type=int, default=None)
+    el.add_argument("--seed", type=int, default=0)
+    el.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    el.add_argument("--quiet", action="store_true")
+    el.set_defaults(fn=_evaluate_lines)
 
     d = sub.add_parser("demo", help="train a tiny model briefly and transform a shape", description=(
         "The built-in default job: train the tiny preset on procedural polyhedra for MINUTES, then transform "

@@ -65,7 +65,9 @@ class DataConfig:
     # booleans...; meshes: the artist meshes under data.path (keypoints = their welded vertices);
     # characters: procedural characters (targets = joints); rigs: rigged characters under data.path
     # (glTF skins, RigNet obj + rig txt, or the ModelsResource-RigNetv1 layout; targets = deforming
-    # joints). Join several with '+', e.g. artist-procedural+meshes or characters+rigs.
+    # joints); garments: procedural garments (targets = dense samples on seams and openings);
+    # garment-files: GarmentCode garments under data.path (*_sim_segmentation.txt beside each mesh).
+    # Join several with '+', e.g. artist-procedural+meshes, characters+rigs, garments+garment-files.
     source: str = "procedural"
     num_shapes: int = 64  # procedural sources: how many fixed shapes to generate
     path: str = ""  # meshes: a folder (searched recursively, Objaverse's glbs/ layout too) or a list file
@@ -82,12 +84,13 @@ class DataConfig:
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
     def validate(self) -> None:
-        sources = ("procedural", "artist-procedural", "meshes", "characters", "rigs")
+        sources = ("procedural", "artist-procedural", "meshes", "characters", "rigs", "garments", "garment-files")
         parts = self.source.split("+")
         _check(all(p in sources for p in parts) and len(set(parts)) == len(parts),
                f"data.source must be one of {', '.join(sources)} or several joined by '+'; got {self.source!r}")
-        _check(not ({"meshes", "rigs"} <= set(parts)), "data.source cannot use both meshes and rigs (one data.path)")
-        _check(not ({"meshes", "rigs"} & set(parts)) or bool(self.path), f"data.source {self.source} needs data.path")
+        with_path = {"meshes", "rigs", "garment-files"} & set(parts)
+        _check(len(with_path) <= 1, f"data.source can use only one of meshes, rigs, garment-files (one data.path)")
+        _check(not with_path or bool(self.path), f"data.source {self.source} needs data.path")
         _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")

@@ -80,8 +80,15 @@ def load_shapes(cfg: Config, progress: bool = False) -> list:
             shapes += rigged_shapes(d.path, split=d.split, seed=d.seed, test_fraction=d.test_fraction,
                                     val_fraction=d.val_fraction, max_vertices=d.max_vertices, progress=progress)
             continue
+        if source == "garment-files":
+            from pdt.data.garments import garment_shapes
+
+            shapes += garment_shapes(d.path, seed=d.seed)
+            continue
         if source == "characters":
             from pdt.data.characters import character_shapes as make
+        elif source == "garments":
+            from pdt.data.procedural_garments import garment_shapes_procedural as make
         else:
             make = procedural_shapes if source == "procedural" else artist_shapes
         build = lambda make=make: make(d.num_shapes, d.seed)  # noqa: E731

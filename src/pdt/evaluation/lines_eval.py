@@ -1,0 +1,109 @@
+"""Feature lines against a classical baseline through one harness (paper 6.4.4 and its density test).
+
+Every garment is normalised to the unit box; its ground truth is dense samples on its seams and
+boundary loops. Methods: `pdt@N` runs PDT with N reference points (several N measure the paper's
+density generalisation: trained at 2048, run at 4096 and 8192) and scores the deduplicated line
+points; `sharp` is the classical baseline (mesh boundaries, dihedral-angle sharp edges and crest
+lines, sampled by length). Distances in the unit-box frame.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pdt.errors import PdtError
+from pdt.evaluation.line_metrics import DEFAULT_TOLERANCES, line_metrics, tolerance_key
+from pdt.geometry.io import Mesh, atomic_write
+
+
+@dataclass
+class LinesEvalOptions:
+    points: list[int] = field(default_factory=lambda: [2048])  # PDT reference-point counts
+    steps: int | None = None
+    seed: int = 0
+    tolerances: tuple[float, ...] = DEFAULT_TOLERANCES
+    sharp_angle: float = 30.0
+
+
+def metric_names(o: LinesEvalOptions) -> list[str]:
+    per_tol = [tolerance_key(k, t) for t in o.tolerances for k in ("precision", "recall", "F")]
+    return ["CD", *per_tol, "#points", "#polylines"]
+
+
+def evaluate_shape(shape, methods: list[str], model, o: LinesEvalOptions) -> dict[str, dict[str, float]]:
+    from pdt.apps.lines import extract_lines
+    from pdt.lines.baselines import sharp_edge_lines
+    from pdt.lines.polylines import extract_polylines
+
+    mesh = Mesh(shape.vertices, shape.faces)
+    out = {}
+    for method in methods:
+        if method == "pdt":
+            for n in o.points:
+                res = extract_lines(mesh, model=model, num_points=n, steps=o.steps, seed=o.seed)
+                m = line_metrics(res.points, shape.targets, o.tolerances)
+                out[f"pdt@{n}"] = dict(m, **{"#points": float(len(res.points)), "#polylines": float(len(res.polylines))})
+        elif method == "sharp":
+            pts = sharp_edge_lines(shape.vertices, shape.faces, angle_deg=o.sharp_angle, samples=2048, rng=o.seed)
+            m = line_metrics(pts, shape.targets, o.tolerances) if len(pts) else line_metrics(
+                np.zeros((0, 3)), shape.targets, o.tolerances)
+            lines = extract_polylines(pts) if len(pts) > 1 else []
+            out["sharp"] = dict(m, **{"#points": float(len(pts)), "#polylines": float(len(lines))})
+        else:
+            raise PdtError(f"unknown lines method {method!r}; use pdt or sharp")
+    return out
+
+
+def evaluate(shapes: list, methods: list[str], model, o: LinesEvalOptions, report: Path, progress: bool = True,
+             source: str = "") -> dict[str, dict[str, float]]:
+    names = metric_names(o)
+    rows, skipped = [], {}
+    for shape in tqdm(shapes, desc="evaluate lines", disable=not progress, dynamic_ncols=True):
+        try:
+            results = evaluate_shape(shape, methods, model, o)
+        except PdtError as e:
+            skipped[shape.name] = str(e)
+            continue
+        rows += [{"shape": shape.name, "method": m, **{k: v[k] for k in names}} for m, v in results.items()]
+    if not rows:
+        raise PdtError(f"no garment could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
+    order = list(dict.fromkeys(r["method"] for r in rows))
+    means = {m: {k: float(np.mean([r[k] for r in rows if r["method"] == m])) for k in names} for m in order}
+    csv_path = report.with_suffix(".csv")
+
+    def write_csv(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["shape", "method", *names])
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(csv_path, write_csv)
+    text = _markdown(means, names, len(shapes) - len(skipped), o, csv_path.name, source)
+    if skipped:
+        text += "\nSkipped:\n" + "".join(f"- {k}: {why}\n" for k, why in skipped.items())
+    atomic_write(report, lambda tmp: tmp.write_text(text))
+    return means
+
+
+def _fmt(k: str, v: float) -> str:
+    if k.startswith("#"):
+        return f"{v:.0f}"
+    if k == "CD":
+        return f"{v * 100:.2f}e-2" if math.isfinite(v) else "inf"
+    return f"{v:.3f}"
+
+
+def _markdown(means, names, n, o: LinesEvalOptions, csv_name: str, source: str) -> str:
+    from pdt.evaluation.line_metrics import CONVENTIONS
+
+    head = "| method | " + " | ".join(names) + " |\n|---|" + "---|" * len(names) + "\n"
+    body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in names) + " |\n" for m, v in means.items())
+    return (f"# Feature-line evaluation ({n} garments{', ' + source if source else ''})\n\nConventions: {CONVENTIONS} "
+            f"Ground truth: 2048 samples on the seams and boundary loops. pdt@N: PDT with N reference points "
+            f"(surface SGA), points deduplicated within 0.002. sharp: boundaries + dihedral > {o.sharp_angle:g} deg "
+            f"+ crest edges. Per-shape values: {csv_name}.\n\n" + head + body)
