@@ -35,6 +35,7 @@ class JointsEvalOptions:
     seed: int = 0
     tolerance: float = 0.1  # Hungarian hit radius (method notes)
     skeleton_method: str = "wavefront"
+    figures: int = 3  # pictures (truth and every method) for the first K characters
 
 
 def _gt_bones(rig) -> tuple[np.ndarray, np.ndarray]:
@@ -81,8 +82,9 @@ def measure(joints: np.ndarray, bones: np.ndarray | None, shape, rig, o: JointsE
 def evaluate(characters: list, methods: list[str], models: dict, o: JointsEvalOptions, report: Path,
              progress: bool = True, source: str = "") -> dict[str, dict[str, float]]:
     """characters: [(Shape, Rig)] in the unit-box frame. Writes REPORT.md and REPORT.csv."""
-    rows, skipped = [], {}
+    rows, skipped, pictures = [], {}, []
     for shape, rig in tqdm(characters, desc="evaluate joints", disable=not progress, dynamic_ncols=True):
+        panels = [("truth", _skeleton_scene(shape, rig.joints, rig.bones))]
         for method in methods:
             try:
                 joints, bones = predict(method, shape, models, o)
@@ -91,6 +93,12 @@ def evaluate(characters: list, methods: list[str], models: dict, o: JointsEvalOp
                 skipped[f"{shape.name} ({method})"] = str(e)
                 continue
             rows.append({"shape": shape.name, "method": method, **vals})
+            panels.append((f"{method} (IoU {vals['IoU']:.0%})", _skeleton_scene(shape, joints, bones)))
+        if len(pictures) < o.figures and len(panels) > 1:
+            from pdt.viz.render import report_figure
+
+            pictures.append(report_figure(report, shape.name, figures=panels, alt=f"{shape.name}: joints and bones",
+                                          size=(300 * len(panels), 340), ncols=len(panels), view="iso", wireframe=False))
     if not rows:
         raise PdtError(f"no character could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
     means = {}
@@ -109,10 +117,24 @@ def evaluate(characters: list, methods: list[str], models: dict, o: JointsEvalOp
 
     atomic_write(csv_path, write_csv)
     text = _markdown(means, len(characters), o, csv_path.name, source)
+    if pictures:
+        text += "\n## Pictures\n\n" + "\n\n".join(pictures) + "\n"
     if skipped:
         text += "\nSkipped:\n" + "".join(f"- {k}: {why}\n" for k, why in skipped.items())
     atomic_write(report, lambda tmp: tmp.write_text(text))
     return means
+
+
+def _skeleton_scene(shape, joints, bones):
+    from pdt.viz.scene import Scene
+
+    sc = Scene()
+    sc.add_mesh("mesh", shape.vertices, shape.faces)
+    if len(joints):
+        sc.add_points("joints", joints, style="spheres", xray=True)
+        if bones is not None and len(bones):
+            sc.add_segments("bones", joints, bones, xray=True, joints=True)
+    return sc
 
 
 def _fmt(k: str, v: float) -> str:

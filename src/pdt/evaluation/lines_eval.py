@@ -28,6 +28,7 @@ class LinesEvalOptions:
     seed: int = 0
     tolerances: tuple[float, ...] = DEFAULT_TOLERANCES
     sharp_angle: float = 30.0
+    figures: int = 3  # pictures (truth and every method) for the first K garments
 
 
 def metric_names(o: LinesEvalOptions) -> list[str]:
@@ -36,40 +37,54 @@ def metric_names(o: LinesEvalOptions) -> list[str]:
 
 
 def evaluate_shape(shape, methods: list[str], model, o: LinesEvalOptions) -> dict[str, dict[str, float]]:
+    return evaluate_shape_outputs(shape, methods, model, o)[0]
+
+
+def evaluate_shape_outputs(shape, methods: list[str], model, o: LinesEvalOptions):
+    """(method -> metrics, method -> predicted line points)."""
     from pdt.apps.lines import extract_lines
     from pdt.lines.baselines import sharp_edge_lines
     from pdt.lines.polylines import extract_polylines
 
     mesh = Mesh(shape.vertices, shape.faces)
-    out = {}
+    out, points = {}, {}
     for method in methods:
         if method == "pdt":
             for n in o.points:
                 res = extract_lines(mesh, model=model, num_points=n, steps=o.steps, seed=o.seed)
                 m = line_metrics(res.points, shape.targets, o.tolerances)
                 out[f"pdt@{n}"] = dict(m, **{"#points": float(len(res.points)), "#polylines": float(len(res.polylines))})
+                points[f"pdt@{n}"] = res.points
         elif method == "sharp":
             pts = sharp_edge_lines(shape.vertices, shape.faces, angle_deg=o.sharp_angle, samples=2048, rng=o.seed)
             m = line_metrics(pts, shape.targets, o.tolerances) if len(pts) else line_metrics(
                 np.zeros((0, 3)), shape.targets, o.tolerances)
             lines = extract_polylines(pts) if len(pts) > 1 else []
             out["sharp"] = dict(m, **{"#points": float(len(pts)), "#polylines": float(len(lines))})
+            points["sharp"] = pts
         else:
             raise PdtError(f"unknown lines method {method!r}; use pdt or sharp")
-    return out
+    return out, points
 
 
 def evaluate(shapes: list, methods: list[str], model, o: LinesEvalOptions, report: Path, progress: bool = True,
              source: str = "") -> dict[str, dict[str, float]]:
     names = metric_names(o)
-    rows, skipped = [], {}
+    rows, skipped, pictures = [], {}, []
     for shape in tqdm(shapes, desc="evaluate lines", disable=not progress, dynamic_ncols=True):
         try:
-            results = evaluate_shape(shape, methods, model, o)
+            results, points = evaluate_shape_outputs(shape, methods, model, o)
         except PdtError as e:
             skipped[shape.name] = str(e)
             continue
         rows += [{"shape": shape.name, "method": m, **{k: v[k] for k in names}} for m, v in results.items()]
+        if len(pictures) < o.figures:
+            from pdt.viz.render import report_figure
+
+            panels = [("truth", _points_scene(shape, shape.targets))] + [
+                (f"{m} (F@0.01 {results[m]['F@0.01']:.2f})", _points_scene(shape, p)) for m, p in points.items()]
+            pictures.append(report_figure(report, shape.name, figures=panels, alt=f"{shape.name}: line points",
+                                          size=(300 * len(panels), 340), ncols=len(panels), view="iso", wireframe=False))
     if not rows:
         raise PdtError(f"no garment could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
     order = list(dict.fromkeys(r["method"] for r in rows))
@@ -84,10 +99,22 @@ def evaluate(shapes: list, methods: list[str], model, o: LinesEvalOptions, repor
 
     atomic_write(csv_path, write_csv)
     text = _markdown(means, names, len(shapes) - len(skipped), o, csv_path.name, source)
+    if pictures:
+        text += "\n## Pictures\n\n" + "\n\n".join(pictures) + "\n"
     if skipped:
         text += "\nSkipped:\n" + "".join(f"- {k}: {why}\n" for k, why in skipped.items())
     atomic_write(report, lambda tmp: tmp.write_text(text))
     return means
+
+
+def _points_scene(shape, points):
+    from pdt.viz.scene import Scene
+
+    sc = Scene()
+    sc.add_mesh("mesh", shape.vertices, shape.faces)
+    if len(points):
+        sc.add_points("line points", points, size=0.5)
+    return sc
 
 
 def _fmt(k: str, v: float) -> str:

@@ -43,6 +43,7 @@ class EvalOptions:
     num_points: int = 8192  # PDT reference points
     steps: int | None = None  # PDT sampling steps (None: the checkpoint's)
     seed: int = 0
+    figures: int = 3  # comparison pictures (input and every method) for the first K shapes
 
 
 def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions, rng) -> dict[str, float]:
@@ -93,6 +94,11 @@ def _area(mesh: Mesh) -> float:
 
 def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> dict[str, dict[str, float]]:
     """artist: a unit-box artist mesh. Returns method -> metrics."""
+    return evaluate_shape_outputs(artist, methods, model, o)[0]
+
+
+def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptions):
+    """(method -> metrics, the densified input, method -> output mesh)."""
     from pdt.apps.remesh import remesh
 
     rng = np.random.default_rng(o.seed)
@@ -117,7 +123,7 @@ def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> d
         outputs["voxel"] = Mesh(r.vertices, r.faces) if r is not None else coarse
     if "artist" in methods:
         outputs["artist"] = artist
-    return {name: _measure(mesh, dense, artist.vertices, o, rng) for name, mesh in outputs.items()}
+    return {name: _measure(mesh, dense, artist.vertices, o, rng) for name, mesh in outputs.items()}, dense, outputs
 
 
 def evaluate(paths: list[Path], methods: list[str], model, o: EvalOptions, report: Path, root: Path | None = None,
@@ -125,15 +131,22 @@ def evaluate(paths: list[Path], methods: list[str], model, o: EvalOptions, repor
     """Evaluate every artist mesh in `paths`; write REPORT.md and REPORT.csv; return method -> mean metrics."""
     from pdt.data.artist import load_artist_mesh
 
-    rows, skipped = [], {}
+    rows, skipped, pictures = [], {}, []
     for path in tqdm(paths, desc="evaluate remesh", disable=not progress, dynamic_ncols=True):
         try:
             shape = load_artist_mesh(path, root=root)
-            results = evaluate_shape(Mesh(shape.vertices, shape.faces), methods, model, o)
+            results, dense, outputs = evaluate_shape_outputs(Mesh(shape.vertices, shape.faces), methods, model, o)
         except PdtError as e:  # one bad file must not end the run: it is listed in the report
             skipped[str(path)] = str(e)
             continue
         rows += [{"shape": shape.name, "method": m, **vals} for m, vals in results.items()]
+        if len(pictures) < o.figures:
+            from pdt.viz.render import report_figure
+
+            panels = [(f"input ({len(dense.faces)} F)", dense)] + [
+                (f"{m} ({len(mesh.faces)} F)", mesh) for m, mesh in outputs.items()]
+            pictures.append(report_figure(report, shape.name, figures=panels, alt=f"{shape.name}: methods side by side",
+                                          size=(300 * len(panels), 320), ncols=len(panels)))
     if not rows:
         raise PdtError(f"no shape could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
     means = {m: {k: float(np.mean([r[k] for r in rows if r["method"] == m])) for k in METRICS}
@@ -148,6 +161,8 @@ def evaluate(paths: list[Path], methods: list[str], model, o: EvalOptions, repor
 
     atomic_write(csv_path, write_csv)
     text = _markdown(means, len(paths) - len(skipped), o, csv_path.name)
+    if pictures:
+        text += "\n## Pictures\n\n" + "\n\n".join(pictures) + "\n"
     if skipped:
         text += "\nSkipped:\n" + "".join(f"- {p}: {why}\n" for p, why in skipped.items())
     atomic_write(report, lambda tmp: tmp.write_text(text))
