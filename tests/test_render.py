@@ -162,3 +162,34 @@ def test_render_errors(tmp_path):
     assert not (tmp_path / "x.png").exists()
     # nothing half-written is left behind by a failing render
     assert [p.name for p in tmp_path.iterdir()] == ["box.obj"]
+
+
+def test_cli_view_and_render_verbs(tmp_path, capsys):
+    """`pdt view` and `pdt render` on a real `pdt sample`-shaped output and a mesh; bad input is one
+    error line and no file."""
+    from pdt.cli import main
+
+    out = write_sample_dir(tmp_path / "sample")
+    mesh = write_mesh(tmp_path / "box.obj", "box")
+    html = tmp_path / "view.html"
+    assert main(["view", str(out), str(mesh), "-o", str(html)]) == 0
+    text = html.read_text()
+    assert "<canvas" in text or "pdtViewer" in text
+    png, gif = tmp_path / "r.png", tmp_path / "r.gif"
+    assert main(["render", str(out), "-o", str(png), "--size", "320x240"]) == 0
+    assert main(["render", str(out), "-o", str(gif), "--size", "200x150"]) == 0
+    with Image.open(png) as im:
+        assert im.size == (320, 240)
+    with Image.open(gif) as im:
+        assert im.size == (200, 150) and im.n_frames == 5
+    cmp = tmp_path / "cmp.png"
+    assert main(["render", str(mesh), str(write_mesh(tmp_path / "ball.obj", "sphere")), "-o", str(cmp),
+                 "--compare", "--size", "400x200"]) == 0
+    assert_not_blank(pixels(cmp))
+    capsys.readouterr()
+    empty = tmp_path / "empty.obj"
+    empty.write_text("")
+    assert main(["view", str(empty), "-o", str(tmp_path / "bad.html")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pdt: error:")
+    assert not (tmp_path / "bad.html").exists()

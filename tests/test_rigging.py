@@ -181,3 +181,21 @@ def test_cli_evaluate_joints(tmp_path, trained_joints, capsys):
     assert "| pdt |" in text and "| skeleton |" in text and "CD-J2J" in text
     rows = report.with_suffix(".csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * 2
+
+
+@needs_rigs
+def test_cli_evaluate_joints_with_regression_baseline(tmp_path, capsys):
+    """The paper's feed-forward baseline: the same PVCNN encoder regressing F(p), trained on the same
+    data (model.kind=regression), evaluated through the same harness and clustering."""
+    from pdt.config import load_config
+
+    cfg = load_config("tiny-joints", ['model.kind=regression', "train.steps=30", "train.log_every=10"])
+    ckpt = api.train(cfg, tmp_path / "reg", progress=False)
+    assert api.load(ckpt).config.model.kind == "regression"
+    report = tmp_path / "joints.md"
+    assert main(["evaluate", "joints", "--data", str(RIGS), "--regression", str(ckpt), "--limit", "1",
+                 "-o", str(report), "--quiet"]) == 0
+    assert "| regression |" in report.read_text()
+    # a diffusion checkpoint is refused as --regression
+    assert main(["evaluate", "joints", "--data", str(RIGS), "--regression", str(tmp_path / "missing"), "--limit", "1",
+                 "-o", str(report), "--quiet"]) == 1
