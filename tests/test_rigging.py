@@ -155,8 +155,10 @@ def test_cli_rig_bad_input(tmp_path, bad, capsys, trained_joints):
 
 @needs_rigs
 def test_rigged_loader_matches_oracle_deforming_joints():
-    chars = rigged_characters(RIGS, split="test", test_fraction=1.0)
+    chars = rigged_characters(RIGS, split="all")
     assert len(chars) == 70
+    parts = [len(rigged_characters(RIGS, split=s)) for s in ("train", "test")]
+    assert sum(parts) == 70 and parts[1] > 0  # the hash split training uses (test_fraction 0.1)
     from pdt.geometry.normalize import fit_unit_box
     from pdt.rigging.rig import merge_close_joints
 

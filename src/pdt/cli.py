@@ -179,7 +179,7 @@ def _evaluate_joints(a: argparse.Namespace) -> int:
     from pdt.data.rigged import rigged_characters
     from pdt.evaluation.joints_eval import JointsEvalOptions, evaluate
 
-    chars = rigged_characters(a.data, split=a.split, seed=a.seed, test_fraction=1.0 if a.split == "test" else 0.1)
+    chars = rigged_characters(a.data, split=a.split, seed=a.data_seed, test_fraction=a.test_fraction)
     chars = chars[: a.limit or None]
     models = {}
     if a.checkpoint:
@@ -398,8 +398,11 @@ def build_parser() -> argparse.ArgumentParser:
         "regression baseline (given --regression) and the classical skeleton baseline, and write a Table-2-like "
         "markdown report with a per-shape CSV beside it."))
     ej.add_argument("--data", required=True, help="folder of glTF skins, or a ModelsResource-RigNetv1 folder")
-    ej.add_argument("--split", default="test", choices=["train", "val", "test"],
-                    help="RigNet layout: which split file; a glTF folder: test = every file (default)")
+    ej.add_argument("--split", default="all", choices=["train", "val", "test", "all"],
+                    help="RigNet layout: which split file; a glTF folder: the fixed-seed hash split that "
+                         "training uses (data.seed, data.test_fraction); default: every character")
+    ej.add_argument("--test-fraction", type=float, default=0.1, help="glTF folder: as data.test_fraction in training")
+    ej.add_argument("--data-seed", type=int, default=0, help="glTF folder: as data.seed in training")
     ej.add_argument("--checkpoint", default=None, help="a PDT joints checkpoint")
     ej.add_argument("--regression", default=None, help="a checkpoint trained with model.kind=regression")
     ej.add_argument("--baseline", action="append", choices=["skeleton"], help="classical baselines (default: skeleton)")

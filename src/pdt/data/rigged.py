@@ -41,8 +41,11 @@ def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, te
     root = Path(root)
     if not root.exists():
         raise PdtError(f"{root}: no such folder")
+    if split not in ("train", "val", "test", "all"):
+        raise PdtError(f"split must be train, val, test or all; got {split!r}")
     if is_rignet_layout(root):
-        return [(Path(m), Path(r)) for m, r in rignet_dataset(root, split=split, remesh=remesh)]
+        splits = [s for s in RIGNET_SPLITS if (root / RIGNET_SPLITS[s]).is_file()] if split == "all" else [split]
+        return [(Path(m), Path(r)) for s in splits for m, r in rignet_dataset(root, split=s, remesh=remesh)]
     if root.is_file():
         files = [root]
     else:
@@ -50,6 +53,8 @@ def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, te
                        and not any(s.startswith(".") for s in p.relative_to(root).parts))
     if not files:
         raise PdtError(f"{root}: no glTF skins (.glb/.gltf) and no RigNet split files (train_final.txt ...)")
+    if split == "all":
+        return [(p, None) for p in files]
     part = split_by_file(files, seed=seed, test_fraction=test_fraction, val_fraction=val_fraction,
                          root=root if root.is_dir() else None)[split]
     return [(p, None) for p in part]

@@ -13,7 +13,6 @@ frame of the character's mesh.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,8 @@ import numpy as np
 from tqdm import tqdm
 
 from pdt.errors import PdtError
-from pdt.geometry.io import atomic_write
+from pdt.evaluation.report import write_report
+
 
 METRICS = ("CD-J2J", "CD-J2B", "CD-B2B", "IoU", "precision", "recall", "#joints", "#true")
 METHODS = ("pdt", "regression", "skeleton")
@@ -107,21 +107,7 @@ def evaluate(characters: list, methods: list[str], models: dict, o: JointsEvalOp
         if mine:
             means[m] = {k: float(np.nanmean([r[k] for r in mine])) if not all(math.isnan(r[k]) for r in mine)
                         else float("nan") for k in METRICS}
-    csv_path = report.with_suffix(".csv")
-
-    def write_csv(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=["shape", "method", *METRICS])
-            w.writeheader()
-            w.writerows(rows)
-
-    atomic_write(csv_path, write_csv)
-    text = _markdown(means, len(characters), o, csv_path.name, source)
-    if pictures:
-        text += "\n## Pictures\n\n" + "\n\n".join(pictures) + "\n"
-    if skipped:
-        text += "\nSkipped:\n" + "".join(f"- {k}: {why}\n" for k, why in skipped.items())
-    atomic_write(report, lambda tmp: tmp.write_text(text))
+    write_report(report, _markdown(means, len(characters), o, report.with_suffix(".csv").name, source), rows, METRICS, pictures, skipped)
     return means
 
 

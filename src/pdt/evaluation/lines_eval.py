@@ -8,7 +8,6 @@ lines, sampled by length). Distances in the unit-box frame.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,8 +16,9 @@ import numpy as np
 from tqdm import tqdm
 
 from pdt.errors import PdtError
+from pdt.evaluation.report import write_report
 from pdt.evaluation.line_metrics import DEFAULT_TOLERANCES, line_metrics, tolerance_key
-from pdt.geometry.io import Mesh, atomic_write
+from pdt.geometry.io import Mesh
 
 
 @dataclass
@@ -89,21 +89,7 @@ def evaluate(shapes: list, methods: list[str], model, o: LinesEvalOptions, repor
         raise PdtError(f"no garment could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
     order = list(dict.fromkeys(r["method"] for r in rows))
     means = {m: {k: float(np.mean([r[k] for r in rows if r["method"] == m])) for k in names} for m in order}
-    csv_path = report.with_suffix(".csv")
-
-    def write_csv(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=["shape", "method", *names])
-            w.writeheader()
-            w.writerows(rows)
-
-    atomic_write(csv_path, write_csv)
-    text = _markdown(means, names, len(shapes) - len(skipped), o, csv_path.name, source)
-    if pictures:
-        text += "\n## Pictures\n\n" + "\n\n".join(pictures) + "\n"
-    if skipped:
-        text += "\nSkipped:\n" + "".join(f"- {k}: {why}\n" for k, why in skipped.items())
-    atomic_write(report, lambda tmp: tmp.write_text(text))
+    write_report(report, _markdown(means, names, len(shapes) - len(skipped), o, report.with_suffix(".csv").name, source), rows, names, pictures, skipped)
     return means
 
 

@@ -15,7 +15,6 @@ PDT's output for that shape, or the artist's when PDT is not run.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,9 +23,10 @@ import numpy as np
 from tqdm import tqdm
 
 from pdt.errors import PdtError
+from pdt.evaluation.report import write_report
 from pdt.evaluation.metrics import CONVENTIONS, chamfer, keypoint_recovery, mmd_cov_1nna
 from pdt.geometry.densify import densify
-from pdt.geometry.io import Mesh, atomic_write
+from pdt.geometry.io import Mesh
 from pdt.geometry.qem import qem
 from pdt.geometry.sampling import sample_surface
 
@@ -151,21 +151,7 @@ def evaluate(paths: list[Path], methods: list[str], model, o: EvalOptions, repor
         raise PdtError(f"no shape could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
     means = {m: {k: float(np.mean([r[k] for r in rows if r["method"] == m])) for k in METRICS}
              for m in methods if any(r["method"] == m for r in rows)}
-    csv_path = report.with_suffix(".csv")
-
-    def write_csv(tmp: Path) -> None:
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=["shape", "method", *METRICS])
-            w.writeheader()
-            w.writerows(rows)
-
-    atomic_write(csv_path, write_csv)
-    text = _markdown(means, len(paths) - len(skipped), o, csv_path.name)
-    if pictures:
-        text += "\n## Pictures\n\n" + "\n\n".join(pictures) + "\n"
-    if skipped:
-        text += "\nSkipped:\n" + "".join(f"- {p}: {why}\n" for p, why in skipped.items())
-    atomic_write(report, lambda tmp: tmp.write_text(text))
+    write_report(report, _markdown(means, len(paths) - len(skipped), o, report.with_suffix(".csv").name), rows, METRICS, pictures, skipped)
     return means
 
 
