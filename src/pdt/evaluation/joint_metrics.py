@@ -35,6 +35,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
+from pdt.geometry.checks import as_points
 from pdt.rigging.rig import merge_close_joints
 
 CONVENTIONS = (
@@ -48,14 +49,7 @@ CONVENTIONS = (
 
 
 def _points(a, name: str) -> np.ndarray:
-    p = np.asarray(a, dtype=np.float64)
-    if p.size == 0:
-        return np.zeros((0, 3))
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise PdtError(f"{name} must have shape (N, 3), got {p.shape}")
-    if not np.isfinite(p).all():
-        raise PdtError(f"{name} has non-finite coordinates")
-    return p
+    return as_points(a, name)
 
 
 def _bones(b, num_joints: int, name: str) -> np.ndarray:

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
+from pdt.geometry.checks import as_points
 
 CONVENTIONS = (
     "lines: CD = mean_p min_g |p-g| + mean_g min_p |p-g| (sum of the two directed means, as "
@@ -33,14 +34,7 @@ DEFAULT_TOLERANCES = (0.005, 0.01, 0.02)
 
 
 def _points(a, name: str) -> np.ndarray:
-    p = np.asarray(a, dtype=np.float64)
-    if p.size == 0:
-        return np.zeros((0, 3))
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise PdtError(f"line_metrics: {name} must have shape (N, 3), got {p.shape}")
-    if not np.isfinite(p).all():
-        raise PdtError(f"line_metrics: {name} has NaN or infinite coordinates")
-    return p
+    return as_points(a, f"line_metrics: {name}")
 
 
 def tolerance_key(kind: str, tau: float) -> str:

@@ -61,6 +61,7 @@ from scipy.sparse.csgraph import minimum_spanning_tree
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
+from pdt.geometry.checks import as_points
 from pdt.geometry.io import atomic_write
 
 POLYLINE_SUFFIXES = (".obj", ".ply", ".json")
@@ -106,16 +107,8 @@ class Polyline:
 # checks
 
 
-def _check_points(points, name: str) -> np.ndarray:
-    p = np.asarray(points, dtype=np.float64)
-    if p.size == 0:
-        return np.zeros((0, 3))
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise PdtError(f"{name} must have shape (N, 3), got {p.shape}")
-    if not np.isfinite(p).all():
-        bad = ~np.isfinite(p).all(axis=1)
-        raise PdtError(f"{name}: {int(bad.sum())} points have NaN or infinite coordinates (first is point {int(np.argmax(bad))})")
-    return p
+def _check_points(a, name: str) -> np.ndarray:
+    return as_points(a, name)
 
 
 def _check_length(value, name: str, allow_zero: bool = True) -> float:
