@@ -49,3 +49,19 @@ def test_empty_query():
     m = trimesh.creation.box()
     c, sq, f = SurfaceQuery(m.vertices, m.faces).closest(np.zeros((0, 3)))
     assert c.shape == (0, 3) and sq.shape == (0,) and f.shape == (0,)
+
+
+def test_inside_on_a_huge_mesh_uses_a_proxy_and_agrees():
+    import trimesh
+
+    from pdt.geometry.proximity import WINDING_PROXY_FACES
+
+    m = trimesh.creation.icosphere(7)  # 327,680 faces: above the proxy threshold
+    assert len(m.faces) > WINDING_PROXY_FACES
+    s = SurfaceQuery(np.asarray(m.vertices), np.asarray(m.faces))
+    q = np.random.default_rng(0).uniform(-1.2, 1.2, (3000, 3))
+    r = np.linalg.norm(q, axis=1)
+    got = s.inside(q)
+    assert len(s._wn[1]) < 0.5 * len(m.faces)  # the proxy is in use
+    far = np.abs(r - 1) > 0.01  # the proxy may differ only within about an edge length of the surface
+    np.testing.assert_array_equal(got[far], r[far] < 1)

@@ -201,3 +201,15 @@ def test_cli_evaluate_joints_with_regression_baseline(tmp_path, capsys):
     # a diffusion checkpoint is refused as --regression
     assert main(["evaluate", "joints", "--data", str(RIGS), "--regression", str(tmp_path / "missing"), "--limit", "1",
                  "-o", str(report), "--quiet"]) == 1
+
+
+def test_predicted_bones_index_the_returned_joints(trained_joints):
+    """connect_joints reorders the joints (tree order): the harness must pair its bones with its joints."""
+    from pdt.evaluation.joints_eval import JointsEvalOptions, predict
+
+    _, model, chars = trained_joints
+    shape = chars[0][0]
+    joints, bones = predict("pdt", shape, {"pdt": model}, JointsEvalOptions(steps=100))
+    lengths = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1)
+    # a spanning tree over joints inside a character links near neighbours, not joints across the body
+    assert np.median(lengths) < 0.15, np.sort(lengths)

@@ -54,9 +54,10 @@ def predict(method: str, shape, models: dict, o: JointsEvalOptions) -> tuple[np.
 
         res = sample(models[method], mesh, num_points=o.num_points, steps=o.steps,
                      sga="inward" if method == "pdt" else "none", seed=o.seed)
-        joints = res.structure
-        bones = connect_joints(joints, shape.vertices, shape.faces).bones if len(joints) else None
-        return joints, bones
+        if not len(res.structure):
+            return res.structure, None
+        rig = connect_joints(res.structure, shape.vertices, shape.faces)  # joints come back in tree (BFS) order
+        return rig.joints, rig.bones
     if method == "skeleton":
         from pdt.rigging.baselines import skeletonize_joints
 

@@ -9,6 +9,9 @@ from pdt.errors import PdtError
 from pdt.geometry.sampling import face_areas_normals
 
 
+WINDING_PROXY_FACES = 200_000  # above this, inside tests use a decimated proxy (see `inside`)
+
+
 class SurfaceQuery:
     """Nearest-surface queries against one mesh; the AABB tree is built once at construction.
 
@@ -28,6 +31,7 @@ class SurfaceQuery:
         self._tree = igl.AABB()
         self._tree.init(self.vertices, self.faces)
         self._normals: np.ndarray | None = None
+        self._wn: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def face_normals(self) -> np.ndarray:
@@ -58,7 +62,23 @@ class SurfaceQuery:
         q = self._queries(points)
         if len(q) == 0:
             return np.zeros(0, dtype=bool)
-        return igl.fast_winding_number(self.vertices, self.faces, q) > 0.5
+        v, f = self._winding_mesh()
+        return igl.fast_winding_number(v, f, q) > 0.5
+
+    def _winding_mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """The mesh the winding number is evaluated on. libigl's fast winding number rebuilds its
+        tree on every call (about 2 s for 1.2M faces): per-step SGA on a huge mesh would take
+        minutes. Above WINDING_PROXY_FACES faces a decimated proxy of ~60k faces is built once (a
+        few seconds); it changes the answer only within about an edge length of the surface."""
+        if self._wn is None:
+            self._wn = (self.vertices, self.faces)
+            if len(self.faces) > WINDING_PROXY_FACES:
+                from pdt.geometry.proxy import decimated_proxy
+
+                pv, pf = decimated_proxy(self.vertices, self.faces, 30_000)
+                if len(pf):
+                    self._wn = (np.ascontiguousarray(pv, dtype=np.float64), np.ascontiguousarray(pf, dtype=np.int64))
+        return self._wn
 
     @staticmethod
     def _queries(points: np.ndarray) -> np.ndarray:
