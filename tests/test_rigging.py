@@ -210,6 +210,11 @@ def test_predicted_bones_index_the_returned_joints(trained_joints):
     _, model, chars = trained_joints
     shape = chars[0][0]
     joints, bones = predict("pdt", shape, {"pdt": model}, JointsEvalOptions(steps=100))
-    lengths = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1)
-    # a spanning tree over joints inside a character links near neighbours, not joints across the body
-    assert np.median(lengths) < 0.15, np.sort(lengths)
+    from scipy.sparse.csgraph import minimum_spanning_tree
+    from scipy.spatial.distance import cdist
+
+    total = np.linalg.norm(joints[bones[:, 0]] - joints[bones[:, 1]], axis=1).sum()
+    euclidean_mst = minimum_spanning_tree(cdist(joints, joints)).sum()
+    # the body-aware tree is at least the Euclidean MST and close to it (1.0x-1.4x measured); bones paired with joints in
+    # another order link random joints across the body (2.8x-5.4x measured)
+    assert euclidean_mst - 1e-9 <= total <= 2.0 * euclidean_mst, (total, euclidean_mst)
