@@ -196,8 +196,12 @@ _PLY_TYPES = {
 }
 
 
-def _parse_ply_header(path: Path, data: bytes):
-    """Split a PLY file into (format, [(element, count, [(prop, type)])], body bytes)."""
+def _parse_ply_header(path: Path, data: bytes, allow_lists: bool = True):
+    """Split a PLY file into (format, [(element, count, [(prop, type)])], body bytes).
+
+    List properties of non-vertex elements are skipped (faces are read by trimesh), unless
+    allow_lists is False: then any list property is an error (readers that lay out every element
+    as a fixed-size table)."""
     end = data.find(b"end_header")
     if not data.startswith(b"ply") or end < 0:
         raise PdtError(f"{path}: not a PLY file (no 'ply' magic or no end_header)")
@@ -214,8 +218,8 @@ def _parse_ply_header(path: Path, data: bytes):
             elements.append((words[1], int(words[2]), []))
         elif words[0] == "property" and elements:
             if words[1] == "list":
-                if elements[-1][0] == "vertex":
-                    raise PdtError(f"{path}: list properties on vertices are not supported")
+                if elements[-1][0] == "vertex" or not allow_lists:
+                    raise PdtError(f"{path}: list properties on {elements[-1][0]} are not supported")
                 continue
             if len(words) != 3 or words[1] not in _PLY_TYPES:
                 raise PdtError(f"{path}: bad PLY property line {line!r}")

@@ -62,7 +62,7 @@ from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
 from pdt.geometry.checks import as_points
-from pdt.geometry.io import atomic_write
+from pdt.geometry.io import _PLY_TYPES, _parse_ply_header, atomic_write
 
 POLYLINE_SUFFIXES = (".obj", ".ply", ".json")
 
@@ -575,25 +575,8 @@ def _read_obj(path: Path, data: bytes) -> list[Polyline]:
 
 
 def _read_ply(path: Path, data: bytes) -> list[Polyline]:
-    end = data.find(b"end_header")
-    if not data.startswith(b"ply") or end < 0:
-        raise PdtError(f"{path}: not a PLY file (no 'ply' magic or no end_header)")
-    body = data[data.find(b"\n", end) + 1:]
-    fmt, elements = None, []
-    for line in data[:end].decode("ascii", errors="replace").splitlines()[1:]:
-        words = line.split()
-        if not words or words[0] in ("comment", "obj_info"):
-            continue
-        if words[0] == "format" and len(words) >= 2:
-            fmt = words[1]
-        elif words[0] == "element" and len(words) == 3 and words[2].isdigit():
-            elements.append((words[1], int(words[2]), []))
-        elif words[0] == "property" and elements and len(words) == 3 and words[1] in _PLY_TYPES:
-            elements[-1][2].append((words[2], _PLY_TYPES[words[1]]))
-        else:
-            raise PdtError(f"{path}: unsupported PLY header line {line!r} (expected scalar vertex and edge properties)")
-    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-        raise PdtError(f"{path}: unknown PLY format {fmt!r}")
+    fmt, elements, body = _parse_ply_header(path, data, allow_lists=False)
+    elements = [(name, count, [(p, _PLY_TYPES[t]) for p, t in props]) for name, count, props in elements]
     tables = {}
     offset = 0
     rows = body.decode("ascii", errors="replace").split("\n") if fmt == "ascii" else None
@@ -632,13 +615,6 @@ def _read_ply(path: Path, data: bytes) -> list[Polyline]:
     if len(e) and (e.min() < 0 or e.max() >= len(v)):
         raise PdtError(f"{path}: PLY edges index vertices out of range ({len(v)} vertices)")
     return _chains(path, v, e)
-
-
-_PLY_TYPES = {
-    "char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
-    "float": "f4", "double": "f8", "int8": "i1", "uint8": "u1", "int16": "i2", "uint16": "u2",
-    "int32": "i4", "uint32": "u4", "float32": "f4", "float64": "f8",
-}
 
 
 def _chains(path: Path, v: np.ndarray, e: np.ndarray) -> list[Polyline]:
