@@ -5,6 +5,11 @@ The model has random weights (timing only). The per-step cost of a mode is the s
 step counts (S and 2S), so the per-shape constant work (surface sampling, encode, AABB tree,
 clustering) cancels out. SGA is active on every step (sample.sga_start=1.0, rho > 0).
 
+The slope compares separate runs, so drift of this shared machine between runs enters it. The
+Jacobian-free target is therefore judged by a direct measurement inside single runs: the time
+spent in the guidance hook (closest-point query and gradient) on each guided step against the rest
+of the same step, median over steps, with SGA on every step and over the preset's default range.
+
 Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/sampling.py [--quick]
 """
 from __future__ import annotations
@@ -13,6 +18,7 @@ import argparse
 import os
 import sys
 import time
+from contextlib import contextmanager
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import torch  # noqa: E402
@@ -22,6 +28,7 @@ from pdt.api import PDTModel, sample  # noqa: E402
 from pdt.config import load_config  # noqa: E402
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
+from pdt.diffusion.guidance import SurfaceGuidance  # noqa: E402
 from pdt.geometry.io import Mesh, load_mesh  # noqa: E402
 from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 from pdt.training import build_diffusion  # noqa: E402
@@ -39,6 +46,8 @@ def parse_args() -> argparse.Namespace:
                         "the all-T-steps figure is extrapolated unless T is listed")
     p.add_argument("--sga-steps", type=int, default=5, help="S: SGA overhead from runs of S and 2S steps")
     p.add_argument("--repeats", type=int, default=3, help="interleaved repetitions of the SGA comparison")
+    p.add_argument("--direct-steps", type=int, default=40,
+                   help="respaced steps of each run of the direct (in-run) SGA overhead measurement")
     p.add_argument("--rho", type=float, default=0.05, help="SGA step size (> 0)")
     p.add_argument("--mesh", default=None,
                    help="input mesh (default: a dense 20,480-face icosphere, so SGA's closest-point queries cost what they cost on real inputs)")
@@ -46,10 +55,53 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="smoke run: N=512, steps 5 10, S=3, 2 repeats")
     a = p.parse_args()
     if a.quick:
-        a.points, a.steps, a.sga_steps, a.repeats = 512, [5, 10], 3, 2
+        a.points, a.steps, a.sga_steps, a.repeats, a.direct_steps = 512, [5, 10], 3, 2, 10
     if a.rho <= 0:
         p.error("--rho must be > 0")
     return a
+
+
+@contextmanager
+def hook_timer():
+    """Record the duration of every SurfaceGuidance.grad_x0 call (the Jacobian-free SGA hook)."""
+    durations: list[tuple[float, float]] = []  # (end time, duration)
+    original = SurfaceGuidance.grad_x0
+
+    def timed_hook(self, x0_hat):
+        t = time.perf_counter()
+        out = original(self, x0_hat)
+        end = time.perf_counter()
+        durations.append((end, end - t))
+        return out
+
+    SurfaceGuidance.grad_x0 = timed_hook
+    try:
+        yield durations
+    finally:
+        SurfaceGuidance.grad_x0 = original
+
+
+def direct_overhead(model, mesh, points: int, steps: int) -> tuple[float, float, int, float]:
+    """One respaced DDPM run of `steps` steps with Jacobian-free surface SGA: per guided step, the
+    hook's time over the rest of the step. Returns (median ratio, median hook ms, guided steps,
+    median ms of the rest of a guided step)."""
+    stamps: list[float] = []
+    with hook_timer() as hooks:
+        t_start = time.perf_counter()
+        sample(model, mesh, num_points=points, steps=steps, sga="surface", exact_sga=False,
+               callback=lambda k, t, x, x0: stamps.append(time.perf_counter()))
+    ratios, hook_ms, rest_ms = [], [], []
+    bounds = [t_start] + stamps
+    for end, dur in hooks:
+        # the step that contains this hook call: the first callback stamp after it
+        k = next((i for i, s in enumerate(stamps) if s >= end), None)
+        if k is None or k == 0:
+            continue  # the first step also carries per-shape setup (surface sampling, encode)
+        step = bounds[k + 1] - bounds[k]
+        ratios.append(dur / (step - dur))
+        hook_ms.append(dur * 1e3)
+        rest_ms.append((step - dur) * 1e3)
+    return median(ratios), median(hook_ms), len(ratios), median(rest_ms)
 
 
 def main() -> None:
@@ -121,9 +173,22 @@ def main() -> None:
         print(f"  {r[0]}, {r[1]} steps: {', '.join(f'{x:.3f}' for x in times[r])}")
     print(f"unguided step (median slope): {base * 1e3:.1f} ms")
     jf = over["surface (Jacobian-free)"]
+
+    K = a.direct_steps
+    print(f"\n## SGA overhead measured inside each run: {K} respaced DDPM steps, Jacobian-free surface SGA, "
+          f"hook time / rest of the same step (median over guided steps, first step excluded)", flush=True)
+    print("\n| SGA range | guided steps | hook ms | rest of step ms | overhead |\n|---|---|---|---|---|")
+    direct = {}
+    for label, m in (("every step (sga_start=1.0)", model_all),
+                     (f"preset default (sga_start={cfg.sample.sga_start})", model)):
+        r, h, n, rest = direct_overhead(m, mesh, a.points, K)
+        direct[label] = r
+        print(f"| {label} | {n} | {h:.1f} | {rest:.0f} | {r * 100:+.1f}% |", flush=True)
+    worst = max(direct.values())
     print("\nTargets:")
-    print(f"  Jacobian-free SGA overhead <= 25% of an unguided step: {jf * 100:+.1f}% -> "
-          f"{'PASS' if jf <= 0.25 else 'FAIL'}")
+    print(f"  Jacobian-free SGA overhead <= 25% of an unguided step (direct, worst range): {worst * 100:+.1f}% -> "
+          f"{'PASS' if worst <= 0.25 else 'FAIL'}")
+    print(f"  (slope between separate runs, for reference: {jf * 100:+.1f}%)")
     print(f"  exact SGA overhead (reported, no target): {over['surface exact'] * 100:+.1f}%")
     print(f"\ntotal time {time.perf_counter() - t0:.0f} s")
 

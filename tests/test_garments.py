@@ -18,10 +18,10 @@ from pdt.data.garments import (
     line_samples,
     load_garment,
     mesh_edges,
-    read_obj,
     read_segmentation,
 )
 from pdt.errors import PdtError
+from pdt.geometry.io import read_obj
 from pdt.geometry.normalize import fit_unit_box
 
 GARMENTS = Path(__file__).parents[2] / "shared" / "data" / "garments"
@@ -264,7 +264,8 @@ def test_obj_with_texture_coordinates_keeps_vertex_records(tmp_path):
     labels += ["panel_b"] * 6
     (tmp_path / "skirt_sim_segmentation.txt").write_text("\n".join(labels))
     assert default_segmentation_path(mesh) == tmp_path / "skirt_sim_segmentation.txt"
-    v, f = read_obj(mesh)
+    m = read_obj(mesh)
+    v, f = m.vertices, m.faces
     assert np.allclose(v, verts) and np.array_equal(f, faces)
     g = load_garment(mesh)
     assert sorted(map(tuple, g.seam_edges.tolist())) == [(2, 5), (5, 8)]
@@ -276,8 +277,7 @@ def test_obj_with_texture_coordinates_keeps_vertex_records(tmp_path):
 def test_quads_and_negative_indices_in_obj(tmp_path):
     p = tmp_path / "q.obj"
     p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf -4 -3 -2 -1\n")
-    v, f = read_obj(p)
-    assert np.array_equal(f, [[0, 1, 2], [0, 2, 3]])
+    assert np.array_equal(read_obj(p).faces, [[0, 1, 2], [0, 2, 3]])
 
 
 def test_boundary_loops_through_a_pinch_vertex():
@@ -351,7 +351,7 @@ def test_bad_meshes_and_folders(tmp_path):
         find_garments(tmp_path)
     obj = tmp_path / "g_boxmesh.obj"
     obj.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
-    with pytest.raises(PdtError, match="has no faces"):
+    with pytest.raises(PdtError, match="point cloud; this needs a mesh with faces"):
         load_garment(obj)
     obj.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n")
     with pytest.raises(PdtError, match="out of range"):

@@ -71,6 +71,11 @@ def test_points_ply_round_trip_with_extra(tmp_path, binary):
         ("nan.obj", b"v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n", "NaN"),
         ("novert.obj", b"# nothing here\n", "no vertices"),
         ("bad.npy", b"\x93NUMPY garbage", "cannot be read"),
+        ("badface.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", "cannot be parsed as OBJ"),
+        ("zero.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "index 0"),
+        ("short.obj", b"v 0 0\n", "fewer than 3 coordinates"),
+        ("oob.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "out of range"),
+        ("binary.obj", bytes(range(256)) * 4, "no vertices"),
         ("bad.xyz", b"1 2 three\n", "cannot be parsed"),
         ("thing.abc", b"1 2 3", "unsupported file type"),
     ],
@@ -120,3 +125,35 @@ def test_save_rejects_bad_points(tmp_path):
     with pytest.raises(PdtError):
         save_points_ply(tmp_path / "x.ply", np.zeros((3, 2)))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_obj_texture_seams_do_not_split_vertices(tmp_path):
+    """Every face corner has its own texture coordinate (a seam everywhere): trimesh's OBJ loader
+    splits the 8 cube vertices into 36; pdt keeps one vertex per `v` record, so the mesh stays
+    closed (every edge shared by two faces)."""
+    box = trimesh.creation.box()
+    lines = [f"v {x} {y} {z}" for x, y, z in box.vertices]
+    lines += [f"vt {k / 36} {1 - k / 36}" for k in range(36)] + ["vn 0 0 1"]
+    lines += [f"f {a + 1}/{3 * i + 1}/1 {b + 1}/{3 * i + 2}/1 {c + 1}/{3 * i + 3}/1" for i, (a, b, c) in enumerate(box.faces)]
+    path = tmp_path / "uv.obj"
+    path.write_text("\n".join(lines) + "\n")
+    assert len(trimesh.load(path, process=False).vertices) == 36  # the behaviour this avoids
+    m = load_mesh(path)
+    np.testing.assert_array_equal(m.vertices, box.vertices)
+    np.testing.assert_array_equal(m.faces, box.faces)
+    assert trimesh.Trimesh(m.vertices, m.faces, process=False).is_watertight
+
+
+def test_obj_polygons_negative_indices_groups_and_points(tmp_path):
+    path = tmp_path / "mixed.obj"
+    path.write_text("o a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\ng b\nv 0 0 1 1.0\n"
+                    "f 1/1/1 2//2 -1\nv 1 1 1\nf 1 2 5 4\nl 1 2\n")
+    m = load_mesh(path)
+    assert m.vertices.shape == (5, 3)
+    # negative indices count back from the vertices defined so far; the quad is fan-triangulated
+    assert m.faces.tolist() == [[0, 1, 2], [0, 1, 3], [0, 1, 4], [0, 4, 3]]
+    cloud = tmp_path / "cloud.obj"
+    cloud.write_text("v 0 0 0\nv 1 0 0\n")
+    assert load_mesh(cloud).is_point_cloud
+    with pytest.raises(PdtError, match="point cloud"):
+        load_mesh(cloud, require_faces=True)

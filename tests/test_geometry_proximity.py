@@ -20,8 +20,21 @@ def test_closest_on_unit_cube_matches_analytic():
     pts = np.random.default_rng(0).uniform(-1.5, 1.5, size=(2000, 3))
     closest, sq, fidx = q.closest(pts)
     expected = _cube_closest(pts)
-    np.testing.assert_allclose(closest, expected, atol=1e-9)
-    np.testing.assert_allclose(sq, ((pts - expected) ** 2).sum(axis=1), atol=1e-9)
+    # distances are exact up to float32 rounding of the face choice (near-ties may pick either face)
+    np.testing.assert_allclose(np.sqrt(sq), np.linalg.norm(pts - expected, axis=1), atol=1e-6)
+    on_square = []  # closest point of each of the cube's six square faces
+    for axis in range(3):
+        for side in (-0.5, 0.5):
+            c = np.clip(pts, -0.5, 0.5)
+            c[:, axis] = side
+            on_square.append(c)
+    on_square = np.stack(on_square, axis=1)  # (M, 6, 3)
+    dist = np.linalg.norm(pts[:, None] - on_square, axis=2)
+    rival = (dist < dist.min(axis=1, keepdims=True) + 1e-6) & (
+        np.linalg.norm(on_square - expected[:, None], axis=2) > 1e-9)
+    clear = ~rival.any(axis=1)  # no other face within 1e-6 whose closest point differs
+    assert clear.mean() > 0.99
+    np.testing.assert_allclose(closest[clear], expected[clear], atol=1e-9)
     assert fidx.dtype == np.int64 and fidx.min() >= 0 and fidx.max() < 12
 
 
@@ -65,3 +78,23 @@ def test_inside_on_a_huge_mesh_uses_a_proxy_and_agrees():
     assert len(s._wn[1]) < 0.5 * len(m.faces)  # the proxy is in use
     far = np.abs(r - 1) > 0.01  # the proxy may differ only within about an edge length of the surface
     np.testing.assert_array_equal(got[far], r[far] < 1)
+
+
+def test_closest_agrees_with_libigl_on_a_curved_mesh():
+    """The BVH backend (fcpw, float32 face choice, float64 point) against libigl's exact AABB."""
+    import igl
+
+    m = trimesh.creation.icosphere(subdivisions=4, radius=0.5)
+    v, f = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    rng = np.random.default_rng(3)
+    pts = np.concatenate([rng.normal(scale=0.2, size=(500, 3)), rng.normal(scale=3.0, size=(500, 3)),
+                          m.sample(500, seed=1) + rng.normal(scale=0.005, size=(500, 3))])
+    closest, sq, fidx = SurfaceQuery(v, f).closest(pts)
+    tree = igl.AABB()
+    tree.init(v, f)
+    sq_ref = tree.squared_distance(v, f, pts)[0]
+    np.testing.assert_allclose(np.sqrt(sq), np.sqrt(sq_ref), atol=1e-6)
+    # each returned point lies on its returned face (barycentric coordinates in [0, 1])
+    bary = trimesh.triangles.points_to_barycentric(v[f[fidx]], closest)
+    assert bary.min() > -1e-9 and bary.max() < 1 + 1e-9
+    np.testing.assert_allclose(sq, ((pts - closest) ** 2).sum(axis=1), atol=1e-12)

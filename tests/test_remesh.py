@@ -68,6 +68,23 @@ def test_remesh_from_artist_keypoints_recovers_the_artist_mesh(artist_and_dense)
     assert out.is_watertight and abs(out.volume - artist.volume) < 0.02 * abs(artist.volume)
 
 
+def test_triangle_soup_and_seams_are_welded_before_qem(artist_and_dense, tmp_path):
+    """An STL stores a triangle soup (three vertices per face, no sharing): unwelded, every face
+    would be its own component and QEM could not collapse anything."""
+    artist, dense, _ = artist_and_dense
+    path = tmp_path / "dense.stl"
+    trimesh.Trimesh(dense.vertices, dense.faces, process=False).export(path)
+    soup = load_mesh(path)
+    assert len(soup.vertices) == 3 * len(soup.faces)  # stored as a soup, not merged on load
+    res = remesh(soup, keypoints=np.asarray(artist.vertices))
+    assert any("welded" in n for n in res.notes)
+    out = trimesh.Trimesh(res.mesh.vertices, res.mesh.faces, process=False)
+    assert out.is_watertight and len(res.mesh.vertices) <= len(artist.vertices) + max(1, len(artist.vertices) // 50)
+    # locked indices refer to the input as given: each is a vertex at a keypoint's snapped position
+    d, _ = cKDTree(soup.vertices[res.locked]).query(np.asarray(artist.vertices))
+    assert d.max() < 1e-6 * artist.scale
+
+
 def test_snap_deduplicates():
     v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
     assert snap_to_vertices(np.array([[0.1, 0, 0], [-0.1, 0, 0], [0.9, 0, 0]]), v).tolist() == [0, 1]

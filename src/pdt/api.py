@@ -1,6 +1,7 @@
 """The public functions: `train`, `load`, `sample`. The CLI calls only these."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,10 +100,13 @@ class Transform:
 def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points: int | None = None,
            steps: int | None = None, sampler: str | None = None, sga: str | None = None, rho: float | None = None,
            exact_sga: bool | None = None, threshold: float | None = None, min_cluster: int | None = None,
-           seed: int = 0, trajectory_every: int = 0, progress: bool = False) -> Transform:
+           seed: int = 0, trajectory_every: int = 0, progress: bool = False,
+           callback: Callable[[int, int, torch.Tensor, torch.Tensor], None] | None = None) -> Transform:
     """Transform one shape (a Mesh, a mesh file, or an (M, 3) point array) with a trained model.
 
     Unset options take the checkpoint's `sample` config. sga: 'surface', 'inward' or 'none'.
+    callback(k, t, x_t, x0_hat) is called after every sampling step (k steps done, t the step
+    index; tensors (1, N, 3) in the diffusion frame: unit-box coordinates times diffusion.scale).
     """
     sc = model.config.sample
     mesh = shape if isinstance(shape, Mesh) else (
@@ -150,7 +154,8 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     bar = tqdm(total=total, desc="sample", disable=not progress, dynamic_ncols=True)
     result = run_sampler(lambda x, t: net(x, t, f_ref=f_ref), x_T, model.diffusion, steps=n_steps,
                          method=sampler or sc.sampler, guidance=guidance, generator=gen,
-                         callback=lambda *a: bar.update(1), record_every=trajectory_every)
+                         callback=lambda *a: (bar.update(1), callback(*a) if callback else None),
+                         record_every=trajectory_every)
     bar.close()
 
     def to_input(x: torch.Tensor) -> np.ndarray:

@@ -3,6 +3,10 @@
 The predicted keypoints are snapped to their nearest input vertices (deduplicated); those vertices
 are locked and QEM collapses every other vertex, so the output's vertices are a subset of the
 input's and its faces follow the input surface. Everything is in the input's own coordinates.
+
+Vertices at exactly the same position are welded first: STL files store a triangle soup, and
+GLB/glTF (and many OBJ exporters) split vertices along texture and normal seams. Unwelded, QEM
+would see every seam as an open boundary and could not collapse across it.
 """
 from __future__ import annotations
 
@@ -14,13 +18,15 @@ from scipy.spatial import cKDTree
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh
 from pdt.geometry.qem import constrained_qem
+from pdt.geometry.weld import weld
 
 
 @dataclass
 class RemeshResult:
     mesh: Mesh | None  # the low-poly mesh (None for a point-cloud input)
     keypoints: np.ndarray  # (K, 3) predicted (or given) keypoints, input coordinates
-    locked: np.ndarray  # (L,) input vertex indices the keypoints snapped to (deduplicated)
+    locked: np.ndarray  # (L,) input vertex indices the keypoints snapped to (deduplicated; the first
+    # of each set of coincident input vertices)
     notes: list[str] = field(default_factory=list)
 
 
@@ -54,9 +60,17 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
                             notes + ["the input is a point cloud: remeshing needs faces; only keypoints were predicted"])
     if len(keypoints) < 3:
         raise PdtError(f"only {len(keypoints)} keypoints: a mesh needs at least 3 (is the checkpoint trained?)")
-    locked = snap_to_vertices(keypoints, mesh.vertices)
-    q = constrained_qem(mesh.vertices, mesh.faces, locked, target_faces=target_faces)
+    vertices, faces, inverse = weld(mesh.vertices, mesh.faces, 0.0)  # exact duplicates only
+    if len(vertices) < len(mesh.vertices):
+        notes.append(f"welded {len(mesh.vertices) - len(vertices)} vertices that duplicate another's position "
+                     "(triangle soup or texture/normal seams)")
+    if len(faces) == 0:
+        raise PdtError("every face is degenerate (repeated vertices): nothing to remesh")
+    locked = snap_to_vertices(keypoints, vertices)
+    q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
     extra = len(q.vertices) - len(q.locked)
     if extra:
         notes.append(f"{extra} unlocked vertices could not be collapsed without a fold-over or a topology change")
-    return RemeshResult(Mesh(q.vertices, q.faces), keypoints, locked, notes)
+    first = np.empty(len(vertices), dtype=np.int64)  # welded vertex -> its first input vertex
+    first[inverse[::-1]] = np.arange(len(inverse))[::-1]
+    return RemeshResult(Mesh(q.vertices, q.faces), keypoints, first[locked], notes)

@@ -149,79 +149,11 @@ def load_garment(
     mesh_path = Path(mesh_path)
     seg_path = default_segmentation_path(mesh_path) if seg_path is None else Path(seg_path)
     labels = read_segmentation(seg_path)
-    if mesh_path.suffix.lower() == ".obj":
-        vertices, faces = read_obj(mesh_path)
-    else:
-        mesh = load_mesh(mesh_path, require_faces=True)
-        vertices, faces = mesh.vertices, mesh.faces
+    mesh = load_mesh(mesh_path, require_faces=True)  # OBJ: one vertex per `v` record, in file order
+    vertices, faces = mesh.vertices, mesh.faces
     vertices, faces = _match_vertices(mesh_path, seg_path, vertices, faces, len(labels))
     name = seg_path.name[: -len(SEG_SUFFIX)] if seg_path.name.endswith(SEG_SUFFIX) else seg_path.stem
     return build_garment(vertices, faces, labels, name, bridge_gaps)
-
-
-def read_obj(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) float64 (one per `v` record, in file order) and triangles (F, 3) int64 of
-    an OBJ file; polygons are fan-triangulated, texture and normal indices ignored."""
-    path = Path(path)
-    if not path.is_file():
-        raise PdtError(f"{path}: file not found")
-    try:
-        text = path.read_text(encoding="utf-8", errors="strict")
-    except (UnicodeDecodeError, OSError) as exc:
-        raise PdtError(f"{path}: cannot be read as an OBJ text file ({exc})") from None
-    v_rows, f_rows = [], []
-    for line in text.splitlines():
-        if line.startswith("v "):
-            v_rows.append(line)
-        elif line.startswith("f "):
-            f_rows.append(line)
-    try:
-        vertices = _parse_vertex_rows(v_rows)
-        faces = _parse_face_rows(f_rows, len(vertices))
-    except ValueError as exc:
-        raise PdtError(f"{path}: cannot be parsed as OBJ ({exc})") from None
-    if not len(vertices):
-        raise PdtError(f"{path}: has no vertices")
-    if not len(faces):
-        raise PdtError(f"{path}: has no faces; a garment needs a mesh")
-    v, f = vertices, faces
-    if not np.isfinite(v).all():
-        raise PdtError(f"{path}: vertices have NaN or infinite coordinates")
-    if f.min() < 0 or f.max() >= len(v):
-        raise PdtError(f"{path}: face indices out of range (min {int(f.min()) + 1}, max {int(f.max()) + 1}, {len(v)} vertices)")
-    return v, f
-
-
-def _parse_vertex_rows(rows: list[str]) -> np.ndarray:
-    """`v x y z [extra...]` lines -> (V, 3) float64 (extra columns such as colours ignored)."""
-    if not rows:
-        return np.zeros((0, 3))
-    tokens = [row.split() for row in rows]
-    width = len(tokens[0])
-    if width >= 4 and all(len(t) == width for t in tokens):
-        table = np.array(" ".join(rows).split(), dtype=object).reshape(len(rows), width)
-        return table[:, 1:4].astype(np.float64)
-    for number, t in enumerate(tokens, start=1):
-        if len(t) < 4:
-            raise ValueError(f"vertex record {number} has fewer than 3 coordinates")
-    return np.array([t[1:4] for t in tokens], dtype=np.float64)
-
-
-def _parse_face_rows(rows: list[str], n_vertices: int) -> np.ndarray:
-    """`f a[/t[/n]] b c ...` lines (1-based or negative indices) -> fan triangles (F, 3) int64."""
-    triangles = []
-    for number, row in enumerate(rows, start=1):
-        idx = [int(tok.split("/", 1)[0]) for tok in row.split()[1:]]
-        if len(idx) < 3:
-            raise ValueError(f"face record {number} has fewer than 3 vertices")
-        if 0 in idx:
-            raise ValueError(f"face record {number} uses index 0 (OBJ indices start at 1)")
-        idx = [i - 1 if i > 0 else n_vertices + i for i in idx]
-        if len(idx) == 3:
-            triangles.append(idx)
-        else:
-            triangles.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
-    return np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
 
 
 def _match_vertices(mesh_path, seg_path, vertices, faces, n_labels):

@@ -51,7 +51,9 @@ def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
     """Read a mesh (OBJ, PLY, OFF, STL, GLB, GLTF) or a point cloud (faceless PLY, XYZ, NPY).
 
     Scenes (GLB/GLTF, multi-object OBJ) are flattened with their node transforms applied.
-    Vertices are kept as stored (no merging). Raises PdtError for a missing, empty or
+    Vertices are kept as stored (no merging). OBJ files are read by `read_obj`: one vertex per `v`
+    record, so texture seams do not split vertices (trimesh's OBJ loader splits them, which cut
+    a mesh open along its UV seams). Raises PdtError for a missing, empty or
     unparsable file, no vertices, non-finite coordinates, face indices out of range, and, with
     `require_faces`, a file without faces.
     """
@@ -67,6 +69,8 @@ def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
         mesh = Mesh(_load_npy(path), None)
     elif suffix == ".xyz":
         mesh = Mesh(_load_xyz(path), None)
+    elif suffix == ".obj":
+        mesh = read_obj(path)
     elif suffix in MESH_SUFFIXES:
         mesh = _load_trimesh(path)
     else:
@@ -76,6 +80,79 @@ def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
     if require_faces and mesh.is_point_cloud:
         raise PdtError(f"{path}: is a point cloud; this needs a mesh with faces")
     return mesh
+
+
+def read_obj(path: str | os.PathLike) -> Mesh:
+    """The vertices (one per `v` record, in file order) and triangles (`f` records, polygons
+    fan-triangulated; texture and normal indices ignored; negative indices relative to the
+    vertices defined so far) of an OBJ file. Groups and objects are concatenated. A file with no
+    `f` record gives a point cloud (faces None). Raises PdtError for unreadable records, no
+    vertices and face indices out of range."""
+    path = Path(path)
+    if not path.is_file():
+        raise PdtError(f"{path}: file not found")
+    try:
+        text = path.read_bytes().decode("utf-8", errors="replace")  # comments may be in any encoding
+    except OSError as exc:
+        raise PdtError(f"{path}: cannot be read ({exc})") from None
+    v_rows, f_rows, f_base = [], [], []
+    for line in text.splitlines():
+        head = line[:2]
+        if head == "v " or head == "v\t":
+            v_rows.append(line)
+        elif head == "f " or head == "f\t":
+            f_rows.append(line)
+            f_base.append(len(v_rows))
+    try:
+        vertices = _obj_vertices(v_rows)
+        faces = _obj_faces(f_rows, np.asarray(f_base, dtype=np.int64))
+    except ValueError as exc:
+        raise PdtError(f"{path}: cannot be parsed as OBJ ({exc})") from None
+    if not len(vertices):
+        raise PdtError(f"{path}: has no vertices")
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise PdtError(f"{path}: face indices out of range (min {int(faces.min()) + 1}, max {int(faces.max()) + 1}, "
+                       f"{len(vertices)} vertices)")
+    return Mesh(vertices, faces if len(faces) else None)
+
+
+def _obj_vertices(rows: list[str]) -> np.ndarray:
+    """`v x y z [w or colours...]` records -> (V, 3) float64."""
+    if not rows:
+        return np.zeros((0, 3))
+    tokens = [row.split() for row in rows]
+    for number, t in enumerate(tokens, start=1):
+        if len(t) < 4:
+            raise ValueError(f"vertex record {number} has fewer than 3 coordinates")
+    width = len(tokens[0])
+    if all(len(t) == width for t in tokens):
+        return np.array(tokens, dtype=object)[:, 1:4].astype(np.float64)
+    return np.array([t[1:4] for t in tokens], dtype=np.float64)
+
+
+def _obj_faces(rows: list[str], base: np.ndarray) -> np.ndarray:
+    """`f a[/t[/n]] b c ...` records -> (F, 3) int64 zero-based fan triangles. base[i] is the number
+    of vertices defined before record i (negative indices count back from there)."""
+    if not rows:
+        return np.zeros((0, 3), dtype=np.int64)
+    tokens = [row.split()[1:] for row in rows]
+    if all(len(t) == 3 for t in tokens):  # all triangles: vectorised
+        corners = np.char.partition(np.array(tokens, dtype=str), "/")[..., 0]
+        idx = corners.astype(np.int64)
+        owner = base[:, None]
+    else:
+        tris, owners = [], []
+        for number, t in enumerate(tokens):
+            if len(t) < 3:
+                raise ValueError(f"face record {number + 1} has fewer than 3 vertices")
+            c = [int(tok.split("/", 1)[0]) for tok in t]
+            tris.extend([c[0], c[k], c[k + 1]] for k in range(1, len(c) - 1))
+            owners.extend([base[number]] * (len(c) - 2))
+        idx = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+        owner = np.asarray(owners, dtype=np.int64)[:, None]
+    if (idx == 0).any():
+        raise ValueError("a face uses vertex index 0 (OBJ indices start at 1)")
+    return np.where(idx > 0, idx - 1, owner + idx)
 
 
 def _load_npy(path: Path) -> np.ndarray:

@@ -1,9 +1,17 @@
-"""Closest points on, and inside/outside tests against, a fixed triangle mesh (libigl)."""
+"""Closest points on, and inside/outside tests against, a fixed triangle mesh.
+
+Closest points come from fcpw's BVH (single precision, vectorised and multi-threaded); inside tests
+from libigl's fast winding number. fcpw replaced libigl's AABB tree for closest points because SGA
+queries every guided sampling step: on a 20,480-face sphere, 2048 queries took 33-38 ms with libigl
+and 11-14 ms with fcpw (measured side by side; `tests/test_proximity.py` checks the two agree).
+"""
 
 from __future__ import annotations
 
+import fcpw
 import igl
 import numpy as np
+from trimesh.triangles import closest_point as closest_point_on_triangles
 
 from pdt.errors import PdtError
 from pdt.geometry.sampling import face_areas_normals
@@ -13,10 +21,12 @@ WINDING_PROXY_FACES = 200_000  # above this, inside tests use a decimated proxy 
 
 
 class SurfaceQuery:
-    """Nearest-surface queries against one mesh; the AABB tree is built once at construction.
+    """Nearest-surface queries against one mesh; the BVH is built once at construction.
 
-    vertices: (V, 3) float; faces: (F, 3) int. Copies are kept as C-contiguous float64 / int64,
-    the layout igl requires.
+    vertices: (V, 3) float; faces: (F, 3) int. Copies are kept as C-contiguous float64 / int64
+    (the layout igl requires). The closest-point BVH holds a float32 copy and picks the closest
+    face; the point on that face is then computed in float64. Only near-ties between faces (within
+    float32 rounding of the distance) can resolve differently from an exact float64 search.
     """
 
     def __init__(self, vertices: np.ndarray, faces: np.ndarray):
@@ -28,8 +38,11 @@ class SurfaceQuery:
             raise PdtError(f"surface query needs (F, 3) triangles, got shape {self.faces.shape}")
         if self.faces.min() < 0 or self.faces.max() >= len(self.vertices):
             raise PdtError("surface query: face indices out of range")
-        self._tree = igl.AABB()
-        self._tree.init(self.vertices, self.faces)
+        self._scene = fcpw.scene_3D()
+        self._scene.set_object_count(1)
+        self._scene.set_object_vertices(np.asfortranarray(self.vertices, dtype=np.float32), 0)
+        self._scene.set_object_triangles(np.asfortranarray(self.faces, dtype=np.int32), 0)
+        self._scene.build(fcpw.aggregate_type.bvh_surface_area, True)  # True: vectorised BVH
         self._normals: np.ndarray | None = None
         self._wn: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -46,8 +59,13 @@ class SurfaceQuery:
         q = self._queries(points)
         if len(q) == 0:
             return np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64)
-        sq_dist, face_index, closest = self._tree.squared_distance(self.vertices, self.faces, q)
-        return closest, sq_dist, face_index.astype(np.int64)
+        hits = fcpw.interaction_3D_list()
+        self._scene.find_closest_points(np.asfortranarray(q, dtype=np.float32),
+                                        np.full(len(q), np.inf, dtype=np.float32), hits)
+        face_index = np.fromiter((h.primitive_index for h in hits), dtype=np.int64, count=len(q))
+        # the BVH picks the face in float32; the point on that face is recomputed in float64
+        closest = closest_point_on_triangles(self.vertices[self.faces[face_index]], q)
+        return closest, ((q - closest) ** 2).sum(axis=1), face_index
 
     def closest_with_normals(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """points (M, 3) -> closest surface points (M, 3) and the unit normal of the closest

@@ -1275,9 +1275,9 @@ def load_rigged_shape(mesh_path: str | os.PathLike, rig_path: str | os.PathLike 
     if rig_path is None:
         raise PdtError(f"{mesh_path}: a {mesh_path.suffix or 'suffix-less'} mesh needs a rig file (RigNet .txt or .json)")
     rig_path = Path(rig_path)
-    # OBJ is read here, not by trimesh: trimesh splits vertices that carry several texture
-    # coordinates, which would break the vertex numbering the skin lines refer to.
-    mesh = _read_obj(mesh_path) if mesh_path.suffix.lower() == ".obj" else load_mesh(mesh_path, require_faces=True)
+    # load_mesh keeps one vertex per OBJ `v` record (texture seams do not split vertices), so the
+    # vertex numbering the skin lines refer to holds.
+    mesh = load_mesh(mesh_path, require_faces=True)
     suffix = rig_path.suffix.lower()
     if suffix == ".txt":
         rig = read_rignet(rig_path, num_vertices=len(mesh.vertices))
@@ -1289,31 +1289,3 @@ def load_rigged_shape(mesh_path: str | os.PathLike, rig_path: str | os.PathLike 
         raise PdtError(f"{rig_path}: skin weights for {len(rig.weights)} vertices, {mesh_path.name} has {len(mesh.vertices)}")
     return mesh, rig
 
-
-def _read_obj(path: Path) -> Mesh:
-    """Vertices (`v` lines, file order) and triangles (`f` lines, polygons fan-triangulated)."""
-    text = _read_text(path)
-    verts, faces = [], []
-    for lineno, line in enumerate(text.splitlines(), 1):
-        if line.startswith("v "):
-            w = line.split()
-            if len(w) < 4:
-                raise PdtError(f"{path}: line {lineno}: a vertex needs 3 coordinates")
-            verts.append([_float(f"{path}: line {lineno}", x) for x in w[1:4]])
-        elif line.startswith("f "):
-            try:
-                idx = [int(w.split("/")[0]) for w in line.split()[1:]]
-            except ValueError:
-                raise PdtError(f"{path}: line {lineno}: bad face {line.strip()!r}") from None
-            if len(idx) < 3:
-                raise PdtError(f"{path}: line {lineno}: a face needs 3 vertices")
-            idx = [i - 1 if i > 0 else len(verts) + i for i in idx]
-            faces.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
-    if not verts:
-        raise PdtError(f"{path}: has no vertices")
-    if not faces:
-        raise PdtError(f"{path}: has no faces; a rigged shape needs a mesh")
-    f = np.array(faces, dtype=np.int64)
-    if f.min() < 0 or f.max() >= len(verts):
-        raise PdtError(f"{path}: face indices out of range for {len(verts)} vertices")
-    return Mesh(np.array(verts, dtype=np.float64), f)

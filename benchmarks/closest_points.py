@@ -1,0 +1,71 @@
+"""Closest-point queries, the per-step cost of SGA: libigl's AABB tree (the previous backend)
+against fcpw's BVH (pdt.geometry.proximity.SurfaceQuery), side by side in one run.
+
+For each mesh and query set, both backends answer the same 2048 queries; repetitions are
+interleaved and the medians compared. It also prints the largest disagreement in distance.
+
+Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/closest_points.py [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import igl  # noqa: E402
+import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
+
+from _common import median, print_header, timed  # noqa: E402
+from pdt.geometry.proximity import SurfaceQuery  # noqa: E402
+
+
+def query_sets(v: np.ndarray, f: np.ndarray, n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    on = trimesh.Trimesh(v, f, process=False).sample(n, seed=int(rng.integers(1 << 31)))
+    return {
+        "near (surface + 0.01 noise)": on + rng.normal(scale=0.01, size=on.shape),
+        "inside (N(0, 0.2^2))": rng.normal(scale=0.2, size=(n, 3)),
+        "far (N(0, 2^2))": rng.normal(scale=2.0, size=(n, 3)),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--points", type=int, default=2048)
+    p.add_argument("--subdivisions", nargs="+", type=int, default=[5, 7],
+                   help="icosphere subdivision levels (5: 20,480 faces; 7: 327,680 faces)")
+    p.add_argument("--repeats", type=int, default=15)
+    p.add_argument("--quick", action="store_true", help="smoke run: level 5 only, 3 repeats")
+    a = p.parse_args()
+    if a.quick:
+        a.subdivisions, a.repeats = [5], 3
+    print_header(f"closest_points: libigl AABB vs fcpw BVH, {a.points} queries, {a.repeats} interleaved repeats")
+    rng = np.random.default_rng(0)
+    print("\n| mesh | faces | queries | libigl ms | fcpw ms | speed-up | max distance difference |")
+    print("|---|---|---|---|---|---|---|")
+    for level in a.subdivisions:
+        ico = trimesh.creation.icosphere(subdivisions=level, radius=0.5)
+        v, f = np.asarray(ico.vertices, dtype=np.float64), np.asarray(ico.faces, dtype=np.int64)
+        tree = igl.AABB()
+        tree.init(v, f)
+        fast = SurfaceQuery(v, f)
+        for name, q in query_sets(v, f, a.points, rng).items():
+            q = np.ascontiguousarray(q)
+            t_igl, t_fast = [], []
+            for r in range(a.repeats):
+                first, second = (t_igl, t_fast) if r % 2 == 0 else (t_fast, t_igl)
+                for ts in (first, second):
+                    if ts is t_igl:
+                        ts.append(timed(lambda: tree.squared_distance(v, f, q)))
+                    else:
+                        ts.append(timed(lambda: fast.closest(q)))
+            d_igl = np.sqrt(tree.squared_distance(v, f, q)[0])
+            d_fast = np.sqrt(fast.closest(q)[1])
+            mi, mf = median(t_igl), median(t_fast)
+            print(f"| icosphere-{level} | {len(f)} | {name} | {mi * 1e3:.1f} | {mf * 1e3:.1f} | {mi / mf:.2f}x | "
+                  f"{np.abs(d_igl - d_fast).max():.1e} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
