@@ -3,9 +3,11 @@ each group achieves against this machine's float32 matmul rate measured in the s
 
 This is the evidence behind the README's account of the 60% target: the step's FLOPs are the
 linear layers (matmul kernels) plus attention (torch's CPU flash kernel); the script shows each
-group's share of the time and its own rate, so the ceiling of the whole step is visible.
+group's share of the time and its own rate, so the ceiling of the whole step is visible. With
+--bf16 it profiles the same step under bfloat16 autocast and prints each group's speed-up (the
+evidence behind the README's account of the 1.8x target).
 
-Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denoiser_profile.py [--preset P] [--points N]
+Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denoiser_profile.py [--preset P] [--points N] [--bf16]
 """
 from __future__ import annotations
 
@@ -42,6 +44,8 @@ def main() -> None:
     p.add_argument("--preset", default="paper-joints")
     p.add_argument("--points", type=int, default=2048)
     p.add_argument("--steps", type=int, default=2, help="profiled fwd+bwd steps (after one warm-up)")
+    p.add_argument("--bf16", action="store_true",
+                   help="also profile the step under bfloat16 autocast and compare each group's time")
     a = p.parse_args()
     print_header(f"denoiser_profile: {a.preset} N={a.points} float32 forward+backward, batch 1")
     torch.manual_seed(0)
@@ -51,9 +55,11 @@ def main() -> None:
     nrm = torch.nn.functional.normalize(torch.randn(1, a.points, 3, generator=g), dim=-1)
     x_t, t = torch.randn(1, a.points, 3, generator=g), torch.tensor([500])
 
-    def step():
+    def step(bf16: bool = False):
         net.zero_grad(set_to_none=True)
-        net(x_t, t, f_ref=net.encode(ref, nrm)).square().mean().backward()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            eps = net(x_t, t, f_ref=net.encode(ref, nrm))
+        eps.float().square().mean().backward()
 
     step()
     flops = defaultdict(float)
@@ -88,6 +94,26 @@ def main() -> None:
     best = gf_total / (flops["linear (matmul)"] / 1e9 / lin + flops["attention (flash kernel)"] / 1e9 / att)
     print(f"\nceiling with zero time outside linear layers and attention: {best:.1f} GFLOP/s = {best / mm:.2f} "
           f"of the matmul rate (the 60% target needs {0.6 * mm:.1f})")
+    if a.bf16:
+        step(True)
+        with profile(activities=[ProfilerActivity.CPU]) as prof:
+            for _ in range(a.steps):
+                step(True)
+        secs16 = defaultdict(float)
+        for ev in prof.key_averages():
+            grp = GROUPS.get(ev.key, "elementwise, copies, norms, other")
+            secs16[grp] += ev.self_cpu_time_total / 1e6 / a.steps
+        total16 = sum(secs16.values())
+        print(f"\n## bfloat16 autocast, same step: {total16 * 1e3:.0f} ms ({total / total16:.2f}x faster than float32)")
+        print("\n| group | float32 ms | bfloat16 ms | speed-up |\n|---|---|---|---|")
+        for name in sorted(secs, key=lambda k: -secs[k]):
+            print(f"| {name} | {secs[name] * 1e3:.0f} | {secs16[name] * 1e3:.0f} | "
+                  f"{secs[name] / max(secs16[name], 1e-9):.2f}x |")
+        att = "attention (flash kernel)"
+        rest32, rest16 = total - secs[att], total16 - secs16[att]
+        print(f"\nwith attention as measured and everything else {rest32 / max(rest16, 1e-9):.2f}x faster (as measured), "
+              f"the step is {total / total16:.2f}x faster; even with everything but attention free it could be at most "
+              f"{total / max(secs16[att], 1e-9):.2f}x")
 
 
 if __name__ == "__main__":
