@@ -25,7 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _common import print_header  # noqa: E402
 from pdt.data.characters import random_character  # noqa: E402
 from pdt.geometry.io import Mesh, save_mesh  # noqa: E402
-from pdt.rigging.io import validate_glb  # noqa: E402
+from pdt.rigging.gltf import validate_glb  # noqa: E402
 
 
 def main() -> None:

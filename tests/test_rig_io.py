@@ -12,14 +12,12 @@ import trimesh
 
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh
+from pdt.rigging.gltf import read_gltf_skin, validate_glb, write_glb
 from pdt.rigging.io import (
     load_rigged_shape,
-    read_gltf_skin,
     read_rig_json,
     read_rignet,
     rignet_dataset,
-    validate_glb,
-    write_glb,
     write_rig_json,
     write_rignet,
 )

@@ -15,7 +15,8 @@ from pdt.evaluation.joint_metrics import joint_metrics
 from pdt.geometry.io import Mesh, save_mesh
 from pdt.geometry.proximity import SurfaceQuery
 from pdt.models.denoiser import Denoiser
-from pdt.rigging.io import read_gltf_skin, read_rig_json, read_rignet, validate_glb
+from pdt.rigging.gltf import read_gltf_skin, validate_glb
+from pdt.rigging.io import read_rig_json, read_rignet
 
 RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
 needs_rigs = pytest.mark.skipif(not (RIGS / "manifest.csv").is_file(), reason=f"shared rigs not found at {RIGS}")

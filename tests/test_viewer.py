@@ -184,7 +184,7 @@ def test_rig_and_lines_layers(tmp_path):
 
 
 def test_skinned_gltf_layers(tmp_path):
-    pytest.importorskip("pdt.rigging.io", reason="the rig reader (pdt.rigging.io) is not there")
+    pytest.importorskip("pdt.rigging.gltf", reason="the glTF skin reader (pdt.rigging.gltf) is not there")
     s = load_scene([write_skinned_gltf(tmp_path / "rig.gltf")])
     assert s.names() == ["mesh", "bones", "joints"]
     assert np.allclose(s["joints"].points, [[0, -0.2, 0], [0, 0.3, 0]])
@@ -205,11 +205,12 @@ def test_rig_and_line_writers_round_trip(tmp_path):
     rig = Rig(["hips", "spine", "head"], [[0, 0, 0], [0, 0.3, 0], [0, 0.6, 0]], [-1, 0, 1])
     box = trimesh.creation.box((0.4, 1.0, 0.4))
     v, f = np.asarray(box.vertices), np.asarray(box.faces)
-    if hasattr(rio, "write_glb"):
+    gltf = pytest.importorskip("pdt.rigging.gltf", reason="pdt.rigging.gltf is not there")
+    if hasattr(gltf, "write_glb"):
         w = np.zeros((len(v), 3))
         w[np.arange(len(v)), (v[:, 1] > 0).astype(int)] = 1.0
         rig_w = Rig(rig.names, rig.joints, rig.parents, weights=w)
-        glb = rio.write_glb(tmp_path / "rig.glb", v, f, rig_w)
+        glb = gltf.write_glb(tmp_path / "rig.glb", v, f, rig_w)
         s = load_scene([glb])
         assert s.names() == ["mesh", "bones", "joints"] and len(s["bones"].segments) == 2
     if hasattr(rio, "write_rig_json"):

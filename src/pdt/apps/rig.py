@@ -83,7 +83,8 @@ def write_rig(result: RigResult, path, fmt: str | None = None) -> list:
     from pathlib import Path
 
     from pdt.geometry.io import save_mesh
-    from pdt.rigging.io import write_glb, write_rig_json, write_rignet
+    from pdt.rigging.gltf import write_glb
+    from pdt.rigging.io import write_rig_json, write_rignet
 
     path = Path(path)
     fmt = rig_format(path, fmt)

@@ -628,7 +628,7 @@ def rig_layers(rig, source: str = "") -> list[Layer]:
 def _load_gltf(path: Path, siblings: bool, exclude: set) -> list[Layer]:
     if _gltf_has_skin(path):
         try:
-            from pdt.rigging.io import read_gltf_skin
+            from pdt.rigging.gltf import read_gltf_skin
         except ImportError as exc:
             raise PdtError(f"{path}: a skinned glTF, but the rig reader is unavailable ({exc})") from None
         mesh, rig = read_gltf_skin(path)
