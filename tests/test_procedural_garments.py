@@ -16,21 +16,7 @@ from pdt.data.procedural_garments import (
 )
 from pdt.errors import PdtError
 from pdt.geometry.proximity import SurfaceQuery
-
-
-def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N,) distance from each point to the nearest segment a[i] -> b[i] (exact up to 1e-3)."""
-    d = b - a
-    dd = np.maximum((d * d).sum(1), 1e-300)
-    cand = cKDTree((a + b) / 2).query_ball_point(points, 0.5 * float(np.sqrt(dd.max())) + 1e-3)
-    rows = np.repeat(np.arange(len(points)), [len(c) for c in cand])
-    cols = np.concatenate([np.asarray(c, dtype=np.int64) for c in cand])
-    out = np.full(len(points), 1e-3)
-    if len(cols):
-        p = points[rows]
-        t = np.clip(((p - a[cols]) * d[cols]).sum(-1) / dd[cols], 0.0, 1.0)
-        np.minimum.at(out, rows, np.linalg.norm(a[cols] + t[:, None] * d[cols] - p, axis=1))
-    return out
+from segment_helpers import segment_distances
 
 
 def _pairs(path: np.ndarray) -> list[tuple[int, int]]:
