@@ -14,8 +14,9 @@ plus its boundary loops (edges used by one face: the garment openings). Coordina
 as stored (GarmentCode works in centimetres, y up); `garment_shape` brings a garment into the
 unit-box frame with dense samples on the lines as targets.
 
-The OBJ reader here is our own: trimesh splits OBJ vertices at texture seams (the box meshes
-carry `vt` records), which would break the one-line-per-vertex correspondence.
+OBJ files go through `pdt.geometry.io.load_mesh`, which keeps one vertex per `v` record: trimesh
+splits OBJ vertices at texture seams (the box meshes carry `vt` records), which would break the
+one-line-per-vertex correspondence.
 """
 
 from __future__ import annotations

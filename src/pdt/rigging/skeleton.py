@@ -398,6 +398,8 @@ def _bone_weights(v, f, a, b, method, heat_constant, vis_samples, n_candidates, 
         return _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candidates)
     import igl
 
+    from pdt.geometry.proximity import SurfaceQuery
+
     pv, pf = _proxy(v, f, max_vertices)
     if len(pf) == 0:
         return _bone_weights_direct(v, f, a, b, method, heat_constant, vis_samples, n_candidates)
@@ -408,14 +410,12 @@ def _bone_weights(v, f, a, b, method, heat_constant, vis_samples, n_candidates, 
     remap = np.full(len(pv), -1, dtype=np.int64)
     remap[keep] = np.arange(len(keep))
     Wp[keep] = _bone_weights_direct(pv[keep], remap[pf], a, b, method, heat_constant, vis_samples, n_candidates)
-    tree = igl.AABB()
-    tree.init(pv, pf)
+    proxy = SurfaceQuery(pv, pf)
     out = np.empty((len(v), len(a)))
     step = 200_000
     for s in range(0, len(v), step):
         q = v[s:s + step]
-        _, fi, cp = tree.squared_distance(pv, pf, q)
-        fi = np.asarray(fi, dtype=np.int64).reshape(-1)
+        cp, _, fi = proxy.closest(q)
         tri = pf[fi]
         bc = np.asarray(igl.barycentric_coordinates(np.ascontiguousarray(cp), np.ascontiguousarray(pv[tri[:, 0]]),
                                                     np.ascontiguousarray(pv[tri[:, 1]]),
