@@ -47,6 +47,27 @@ class Mesh:
 # loading
 
 
+def check_input_file(path: str | os.PathLike) -> Path:
+    """The path of an existing, non-empty regular file; PdtError naming the path otherwise."""
+    path = Path(path)
+    if not path.exists():
+        raise PdtError(f"{path}: file not found")
+    if not path.is_file():
+        raise PdtError(f"{path}: not a regular file")
+    if path.stat().st_size == 0:
+        raise PdtError(f"{path}: file is empty")
+    return path
+
+
+def read_input_bytes(path: str | os.PathLike) -> bytes:
+    """The bytes of an existing, non-empty regular file (`check_input_file`)."""
+    path = check_input_file(path)
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise PdtError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
 def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
     """Read a mesh (OBJ, PLY, OFF, STL, GLB, GLTF) or a point cloud (faceless PLY, XYZ, NPY).
 
@@ -57,13 +78,7 @@ def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
     unparsable file, no vertices, non-finite coordinates, face indices out of range, and, with
     `require_faces`, a file without faces.
     """
-    path = Path(path)
-    if not path.exists():
-        raise PdtError(f"{path}: file not found")
-    if not path.is_file():
-        raise PdtError(f"{path}: not a regular file")
-    if path.stat().st_size == 0:
-        raise PdtError(f"{path}: file is empty")
+    path = check_input_file(path)
     suffix = path.suffix.lower()
     if suffix == ".npy":
         mesh = Mesh(_load_npy(path), None)
@@ -89,12 +104,7 @@ def read_obj(path: str | os.PathLike) -> Mesh:
     `f` record gives a point cloud (faces None). Raises PdtError for unreadable records, no
     vertices and face indices out of range."""
     path = Path(path)
-    if not path.is_file():
-        raise PdtError(f"{path}: file not found")
-    try:
-        text = path.read_bytes().decode("utf-8", errors="replace")  # comments may be in any encoding
-    except OSError as exc:
-        raise PdtError(f"{path}: cannot be read ({exc})") from None
+    text = read_input_bytes(path).decode("utf-8", errors="replace")  # comments may be in any encoding
     v_rows, f_rows, f_base = [], [], []
     for line in text.splitlines():
         head = line[:2]
@@ -232,11 +242,7 @@ def load_points_ply(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.n
     array in its stored dtype. Reads back exactly what `save_points_ply` writes.
     """
     path = Path(path)
-    if not path.is_file():
-        raise PdtError(f"{path}: file not found")
-    data = path.read_bytes()
-    if not data:
-        raise PdtError(f"{path}: file is empty")
+    data = read_input_bytes(path)
     fmt, elements, body = _parse_ply_header(path, data)
     if not elements or elements[0][0] != "vertex":
         raise PdtError(f"{path}: the first PLY element must be 'vertex'")

@@ -62,7 +62,7 @@ from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
 from pdt.geometry.checks import as_points
-from pdt.geometry.io import _PLY_TYPES, _parse_ply_header, atomic_write
+from pdt.geometry.io import _PLY_TYPES, _parse_ply_header, atomic_write, read_input_bytes
 
 POLYLINE_SUFFIXES = (".obj", ".ply", ".json")
 
@@ -521,11 +521,7 @@ def read_polylines(path: str | os.PathLike) -> list[Polyline]:
     suffix = path.suffix.lower()
     if suffix not in POLYLINE_SUFFIXES:
         raise PdtError(f"{path}: cannot read polylines from {suffix or 'a file without a suffix'}; use one of {', '.join(POLYLINE_SUFFIXES)}")
-    if not path.is_file():
-        raise PdtError(f"{path}: file not found")
-    data = path.read_bytes()
-    if not data:
-        raise PdtError(f"{path}: file is empty")
+    data = read_input_bytes(path)
     if suffix == ".obj":
         lines = _read_obj(path, data)
     elif suffix == ".ply":

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from pdt.errors import PdtError
-from pdt.geometry.io import Mesh, atomic_write
+from pdt.geometry.io import Mesh, atomic_write, read_input_bytes
 from pdt.rigging.io import _checked_weights, _cycle_member, _normalise_rows
 from pdt.rigging.rig import Rig
 
@@ -47,13 +47,7 @@ class _Gltf:
 
     def __init__(self, path: Path):
         self.path = path
-        if not path.exists():
-            raise PdtError(f"{path}: file not found")
-        if not path.is_file():
-            raise PdtError(f"{path}: not a regular file")
-        data = path.read_bytes()
-        if not data:
-            raise PdtError(f"{path}: file is empty")
+        data = read_input_bytes(path)
         bin_chunk = None
         if data[:4] == _GLB_MAGIC:
             self.json, bin_chunk = _split_glb(path, data)
