@@ -22,7 +22,8 @@ import trimesh
 
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh, save_mesh, save_points_ply
-from pdt.viz.scene import PointLayer, SegmentLayer, TrajectoryLayer, load_scene
+from pdt.viz.loaders import load_scene
+from pdt.viz.scene import PointLayer, SegmentLayer, TrajectoryLayer
 from pdt.viz.viewer import scene_html, view
 
 # ---------------------------------------------------------------------------------------------

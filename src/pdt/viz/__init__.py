@@ -9,7 +9,8 @@
 matplotlib and pillow are imported only when rendering; the viewer needs neither.
 """
 
-from pdt.viz.scene import Scene, load_scene, to_scene
+from pdt.viz.loaders import load_scene, to_scene
+from pdt.viz.scene import Scene
 
 __all__ = ["Scene", "load_scene", "to_scene", "view", "render", "compare", "report_figure", "embed_png_markdown"]
 

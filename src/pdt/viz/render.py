@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from pdt.errors import PdtError
-from pdt.viz.scene import MeshLayer, PointLayer, Scene, SegmentLayer, TrajectoryLayer, to_scene
+from pdt.viz.loaders import to_scene
+from pdt.viz.scene import MeshLayer, PointLayer, Scene, SegmentLayer, TrajectoryLayer
 
 __all__ = ["render", "compare", "report_figure", "embed_png_markdown", "VIEWS", "parse_view"]
 

@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from pdt.errors import PdtError
-from pdt.viz.scene import MeshLayer, PointLayer, Scene, SegmentLayer, TrajectoryLayer, to_scene
+from pdt.viz.loaders import to_scene
+from pdt.viz.scene import MeshLayer, PointLayer, Scene, SegmentLayer, TrajectoryLayer
 
 __all__ = ["view", "scene_html", "THREE_VERSION"]
 
@@ -40,7 +41,7 @@ THREE_VERSION = "0.187.0"
 def view(files, out, *, layout: str = "side", siblings: bool = True, title: str | None = None,
          hide: list[str] | None = None, only: list[str] | None = None, up: str = "y", fps: float = 8.0,
          max_frames: int | None = None) -> Path:
-    """Write the HTML viewer for `files` (pdt outputs, see `pdt.viz.scene.load_scene`, or a Scene)
+    """Write the HTML viewer for `files` (pdt outputs, see `pdt.viz.loaders.load_scene`, or a Scene)
     to `out`; returns `out`.
 
     layout: "side" (meshes of different files beside each other) or "overlay" (the page's
