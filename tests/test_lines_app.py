@@ -10,7 +10,7 @@ from pdt import api
 from pdt.cli import main
 from pdt.evaluation.line_metrics import line_metrics
 from pdt.geometry.io import Mesh, save_mesh
-from pdt.lines.polylines import read_polylines
+from pdt.lines.polyline_io import read_polylines
 from pdt.models.denoiser import Denoiser
 
 GARMENTS = Path(__file__).parents[2] / "shared" / "data" / "garments"

@@ -11,10 +11,9 @@ from pdt.lines.polylines import (
     dedupe_points,
     extract_polylines,
     line_spacing,
-    read_polylines,
     resample_polyline,
-    write_polylines,
 )
+from pdt.lines.polyline_io import read_polylines, write_polylines
 
 H = 0.02  # sample spacing along the curves
 

@@ -11,7 +11,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from pdt.apps.remesh import remesh, snap_to_vertices
-from pdt.geometry.io import Mesh, load_mesh, load_points_ply
+from pdt.geometry.io import load_mesh, load_points_ply
 
 SRC = Path(__file__).parents[1] / "src"
 LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"

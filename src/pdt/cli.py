@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -203,7 +202,7 @@ def _lines(a: argparse.Namespace) -> int:
     from pdt import api
     from pdt.apps.lines import LINE_FORMATS, extract_lines
     from pdt.geometry.io import load_mesh, load_points_ply, save_points_ply
-    from pdt.lines.polylines import write_polylines
+    from pdt.lines.polyline_io import write_polylines
 
     out = Path(a.out)
     if out.suffix.lower() not in LINE_FORMATS:

@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from pdt.data.artist import split_by_file

@@ -442,7 +442,7 @@ def polyline_layer(polylines, name: str = "feature lines", source: str = "") -> 
 
 def _load_polylines(path: Path) -> SegmentLayer:
     try:
-        from pdt.lines.polylines import read_polylines
+        from pdt.lines.polyline_io import read_polylines
     except ImportError:
         read_polylines = None
     if read_polylines is not None:
