@@ -7,7 +7,8 @@ from skimage.measure import marching_cubes
 
 from pdt.errors import PdtError
 from pdt.rigging.rig import Rig
-from pdt.rigging.skeleton import connect_joints, linear_blend_skinning, skin_weights
+from pdt.rigging.skeleton import connect_joints
+from pdt.rigging.skinning import linear_blend_skinning, skin_weights
 
 
 def capsule_union(segments, radius, h=0.03, pad=0.08):
