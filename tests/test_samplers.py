@@ -58,3 +58,24 @@ def test_ddpm_is_stochastic_ddim_is_not():
     c = sample(eps_fn, x_T, d, method="ddpm", generator=torch.Generator().manual_seed(1)).x0
     e = sample(eps_fn, x_T, d, method="ddpm", generator=torch.Generator().manual_seed(2)).x0
     assert not torch.allclose(c, e)
+
+
+def test_loss_weightings():
+    """uniform is the plain MSE; min-snr weights each example by min(SNR, gamma) / SNR, so it equals
+    uniform where SNR <= gamma and is gamma / SNR times it where the input is almost clean."""
+    d = Diffusion(get_schedule("exponential", 1000))
+    torch.manual_seed(0)
+    x0, noise = torch.randn(4, 64, 3), torch.randn(4, 64, 3)
+    zero = lambda x_t, t: torch.zeros_like(x_t)  # noqa: E731: error = noise^2 exactly
+    per_example = (noise ** 2).flatten(1).mean(dim=1)
+    t = torch.tensor([0, 300, 990, 999])
+    assert torch.allclose(d.loss(zero, x0, t, noise), per_example.mean())
+    snr = d.snr(t)
+    assert snr[0] > 1e5 and snr[3] < 1e-3  # the exponential schedule spans both regimes
+    w = torch.clamp(snr, max=5.0) / snr
+    got = d.loss(zero, x0, t, noise, weighting="min-snr", snr_gamma=5.0)
+    assert torch.allclose(got, (per_example * w.float()).mean())
+    hi = torch.tensor([990, 995, 999, 999])  # all SNR < 5: identical to uniform
+    assert torch.allclose(d.loss(zero, x0, hi, noise, weighting="min-snr"), d.loss(zero, x0, hi, noise))
+    with pytest.raises(ValueError, match="weighting"):
+        d.loss(zero, x0, t, noise, weighting="snr")

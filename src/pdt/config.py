@@ -114,9 +114,13 @@ class TrainConfig:
     save_every: int = 0  # 0: only at the end
     max_minutes: float = 0.0  # stop early after this wall time (0: no limit); the step is recorded
     tensorboard: bool = False
+    loss_weighting: str = "uniform"  # uniform (the paper) | min-snr (weights min(SNR, snr_gamma) / SNR)
+    snr_gamma: float = 5.0  # the cap of min-snr weighting
 
     def validate(self) -> None:
         _check(self.steps >= 1, "train.steps must be >= 1")
+        _check(self.loss_weighting in ("uniform", "min-snr"), "train.loss_weighting must be uniform or min-snr")
+        _check(self.snr_gamma > 0, "train.snr_gamma must be > 0")
         _check(self.batch_size >= 1, "train.batch_size must be >= 1")
         _check(self.lr > 0, "train.lr must be > 0")
         _check(0 <= self.ema_decay < 1, "train.ema_decay must be in [0, 1)")

@@ -176,7 +176,8 @@ class Trainer:
             if self.cfg.model.kind == "regression":  # the feed-forward baseline: F(p) directly, same MSE
                 loss = torch.nn.functional.mse_loss(self.net(ref, normals).float(), x0)
             else:
-                loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise)
+                loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise,
+                                           weighting=tc.loss_weighting, snr_gamma=tc.snr_gamma)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip > 0:

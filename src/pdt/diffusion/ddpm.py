@@ -47,7 +47,27 @@ class Diffusion:
         mean = self._at(self.posterior_c0, t, x_t) * x0 + self._at(self.posterior_ct, t, x_t) * x_t
         return mean, self._at(self.posterior_var, t, x_t)
 
-    def loss(self, eps_fn, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
-        """MSE between the true noise and eps_fn(x_t, t)."""
+    def snr(self, t: torch.Tensor) -> torch.Tensor:
+        """Signal-to-noise ratio alpha_bar_t / (1 - alpha_bar_t) at (B,) step indices, float64."""
+        ab = torch.as_tensor(self.alpha_bar, dtype=torch.float64, device=t.device)[t]
+        return ab / (1.0 - ab)
+
+    def loss(self, eps_fn, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor,
+             weighting: str = "uniform", snr_gamma: float = 5.0) -> torch.Tensor:
+        """MSE between the true noise and eps_fn(x_t, t).
+
+        weighting "uniform": the plain mean over every example (the paper, and DDPM's L_simple).
+        "min-snr": example b weighted by min(SNR_t, gamma) / SNR_t (Hang et al. 2023, for epsilon
+        prediction): the steps where x_t is almost clean (SNR >> gamma), whose noise can only be
+        read off to the precision of x0 itself, stop dominating the gradient, and the high-noise
+        steps, where the structure is decided, get their full share.
+        """
         x_t = self.q_sample(x0, t, noise)
-        return torch.mean((eps_fn(x_t, t).float() - noise) ** 2)
+        err = (eps_fn(x_t, t).float() - noise) ** 2
+        if weighting == "uniform":
+            return torch.mean(err)
+        if weighting != "min-snr":
+            raise ValueError(f"unknown loss weighting {weighting!r}; use uniform or min-snr")
+        snr = self.snr(t)
+        w = (torch.clamp(snr, max=snr_gamma) / snr).to(err.dtype)
+        return torch.mean(err.flatten(1).mean(dim=1) * w)
