@@ -1,0 +1,91 @@
+"""How well a keypoint (remeshing) checkpoint fits shapes, read off the shapes' own meshes (no
+densification): the diagnosis of a remeshing model that loses to plain QEM.
+
+For each checkpoint, on K procedural artist-like shapes (`--seed` 0 with the training run's
+data.num_shapes = the shapes it was trained on; another seed = unseen shapes) and/or a list of
+mesh files (`--meshes`, keypoints = their welded unique vertices):
+- recall / precision: shares of vertices with a predicted keypoint within --tol, and of
+  predicted keypoints within --tol of a vertex (unit-box frame), after sampling and clustering
+  with the checkpoint's own settings (surface SGA);
+- point distance: the median distance of the transformed points to the nearest vertex;
+- x0 error at t: the median distance between F(ref) and the network's x0 estimate from a
+  freshly noised x_t at step t (unit-box frame): where the estimate is poor at high t, the
+  network has not learned F from the reference features, and sampling cannot recover.
+
+Run from the repository root:
+  PYTHONPATH=src .venv/bin/python benchmarks/keypoint_fit.py CKPT [CKPT ...] [--seed S] [--count K]
+      [--num-shapes N] [--meshes LIST.txt] [--steps 100]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
+
+from _common import print_header  # noqa: E402
+import pdt  # noqa: E402
+from pdt.data.artist import find_meshes, load_artist_mesh  # noqa: E402
+from pdt.data.artist_procedural import artist_shapes  # noqa: E402
+from pdt.data.dataset import ShapeDataset  # noqa: E402
+from pdt.geometry.io import Mesh  # noqa: E402
+
+T_PROBES = (300, 600, 900)
+
+
+def fit(model, shape, steps: int, tol: float, seed: int) -> dict[str, float]:
+    tr = pdt.sample(model, Mesh(shape.vertices, shape.faces), steps=steps, seed=seed)
+    norm = tr.normalization
+    gt, pts, st = norm.apply(shape.targets), norm.apply(tr.points), norm.apply(tr.structure)
+    out = {"point_dist": float(np.median(cKDTree(gt).query(pts)[0]))}
+    out["recall"] = float((cKDTree(st).query(gt)[0] < tol).mean()) if len(st) else 0.0
+    out["precision"] = float((cKDTree(gt).query(st)[0] < tol).mean()) if len(st) else 0.0
+    # x0 estimates from freshly noised inputs (shapes are already in the unit box)
+    item = ShapeDataset([shape], model.config.data.num_points).draw(0, np.random.default_rng(seed))
+    s = model.config.diffusion.scale
+    ref, x0, nrm = item["ref"][None], item["x0"][None] * s, item["normals"][None]
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        f_ref = model.denoiser.encode(ref, nrm)
+        for t in T_PROBES:
+            tt = torch.tensor([t])
+            x_t = model.diffusion.q_sample(x0, tt, torch.randn(x0.shape, generator=g))
+            x0_hat = model.diffusion.predict_x0(x_t, tt, model.denoiser(x_t, tt, f_ref=f_ref))
+            out[f"x0_err_t{t}"] = float(((x0_hat - x0).norm(dim=-1) / s).median())
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("checkpoints", nargs="+")
+    ap.add_argument("--seed", type=int, default=0, help="procedural shapes' seed (0: the training set's)")
+    ap.add_argument("--num-shapes", type=int, default=200, help="data.num_shapes of the training run")
+    ap.add_argument("--count", type=int, default=24, help="procedural shapes to measure (0: none)")
+    ap.add_argument("--meshes", default=None, help="a folder or list file of meshes to measure as well")
+    ap.add_argument("--steps", type=int, default=100)
+    ap.add_argument("--tol", type=float, default=0.02)
+    a = ap.parse_args()
+    print_header("keypoint fit")
+    sets = {}
+    if a.count > 0:
+        sets[f"procedural seed {a.seed} (first {a.count} of {a.num_shapes})"] = artist_shapes(a.num_shapes, a.seed)[:a.count]
+    if a.meshes:
+        sets[f"meshes {a.meshes}"] = [load_artist_mesh(p) for p in find_meshes(a.meshes)]
+    keys = ["recall", "precision", "point_dist"] + [f"x0_err_t{t}" for t in T_PROBES]
+    for name, shapes in sets.items():
+        print(f"\n{name}: {len(shapes)} shapes, {a.steps} sampling steps, tolerance {a.tol}")
+        print("| checkpoint | step | " + " | ".join(keys) + " |")
+        print("|---" * (len(keys) + 2) + "|")
+        for ck in a.checkpoints:
+            model = pdt.load(ck)
+            rows = [fit(model, s, a.steps, a.tol, seed=i) for i, s in enumerate(shapes)]
+            means = [np.mean([r[k] for r in rows]) for k in keys]
+            print(f"| {ck} | {model.step} | " + " | ".join(f"{m:.3f}" for m in means) + " |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
