@@ -185,7 +185,6 @@ def test_rig_and_lines_layers(tmp_path):
 
 
 def test_skinned_gltf_layers(tmp_path):
-    pytest.importorskip("pdt.rigging.gltf", reason="the glTF skin reader (pdt.rigging.gltf) is not there")
     s = load_scene([write_skinned_gltf(tmp_path / "rig.gltf")])
     assert s.names() == ["mesh", "bones", "joints"]
     assert np.allclose(s["joints"].points, [[0, -0.2, 0], [0, 0.3, 0]])
@@ -199,28 +198,26 @@ def test_skinned_gltf_layers(tmp_path):
 
 def test_rig_and_line_writers_round_trip(tmp_path):
     """What `pdt rig` and `pdt lines` write (their own writers) loads as layers."""
-    rio = pytest.importorskip("pdt.rigging.io", reason="pdt.rigging.io is not there")
-    plines = pytest.importorskip("pdt.lines.polylines", reason="pdt.lines is not there")
+    from pdt.lines.polyline_io import write_polylines
+    from pdt.lines.polylines import Polyline
+    from pdt.rigging.gltf import write_glb
+    from pdt.rigging.io import write_rig_json
     from pdt.rigging.rig import Rig
 
     rig = Rig(["hips", "spine", "head"], [[0, 0, 0], [0, 0.3, 0], [0, 0.6, 0]], [-1, 0, 1])
     box = trimesh.creation.box((0.4, 1.0, 0.4))
     v, f = np.asarray(box.vertices), np.asarray(box.faces)
-    gltf = pytest.importorskip("pdt.rigging.gltf", reason="pdt.rigging.gltf is not there")
-    if hasattr(gltf, "write_glb"):
-        w = np.zeros((len(v), 3))
-        w[np.arange(len(v)), (v[:, 1] > 0).astype(int)] = 1.0
-        rig_w = Rig(rig.names, rig.joints, rig.parents, weights=w)
-        glb = gltf.write_glb(tmp_path / "rig.glb", v, f, rig_w)
-        s = load_scene([glb])
-        assert s.names() == ["mesh", "bones", "joints"] and len(s["bones"].segments) == 2
-    if hasattr(rio, "write_rig_json"):
-        s = load_scene([rio.write_rig_json(tmp_path / "rig.json", rig)])
-        assert s.names() == ["bones", "joints"] and np.allclose(s["joints"].points, rig.joints)
-    square = plines.Polyline(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float), True)
+    w = np.zeros((len(v), 3))
+    w[np.arange(len(v)), (v[:, 1] > 0).astype(int)] = 1.0
+    rig_w = Rig(rig.names, rig.joints, rig.parents, weights=w)
+    s = load_scene([write_glb(tmp_path / "rig.glb", v, f, rig_w)])
+    assert s.names() == ["mesh", "bones", "joints"] and len(s["bones"].segments) == 2
+    s = load_scene([write_rig_json(tmp_path / "rig.json", rig)])
+    assert s.names() == ["bones", "joints"] and np.allclose(s["joints"].points, rig.joints)
+    square = Polyline(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float), True)
     seg = np.array([[0, 0, 1], [1, 0, 1]], float)
     for suffix in (".obj", ".ply", ".json"):
-        path = plines.write_polylines(tmp_path / f"lines{suffix}", [square, seg])
+        path = write_polylines(tmp_path / f"lines{suffix}", [square, seg])
         layer = load_scene([path])["feature lines"]
         assert isinstance(layer, SegmentLayer) and len(layer.segments) == 5, suffix
 
