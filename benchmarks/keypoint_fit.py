@@ -32,6 +32,7 @@ import pdt  # noqa: E402
 from pdt.data.artist import find_meshes, load_artist_mesh  # noqa: E402
 from pdt.data.artist_procedural import artist_shapes  # noqa: E402
 from pdt.data.dataset import ShapeDataset  # noqa: E402
+from pdt.evaluation.metrics import keypoint_recovery  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 T_PROBES = (300, 600, 900)
@@ -42,8 +43,7 @@ def fit(model, shape, steps: int, tol: float, seed: int) -> dict[str, float]:
     norm = tr.normalization
     gt, pts, st = norm.apply(shape.targets), norm.apply(tr.points), norm.apply(tr.structure)
     out = {"point_dist": float(np.median(cKDTree(gt).query(pts)[0]))}
-    out["recall"] = float((cKDTree(st).query(gt)[0] < tol).mean()) if len(st) else 0.0
-    out["precision"] = float((cKDTree(gt).query(st)[0] < tol).mean()) if len(st) else 0.0
+    out.update(keypoint_recovery(st, gt, tol))
     # x0 estimates from freshly noised inputs (shapes are already in the unit box)
     item = ShapeDataset([shape], model.config.data.num_points).draw(0, np.random.default_rng(seed))
     s = model.config.diffusion.scale
