@@ -54,7 +54,7 @@ def fit(model, shape, steps: int, tol: float, seed: int) -> dict[str, float]:
         for t in T_PROBES:
             tt = torch.tensor([t])
             x_t = model.diffusion.q_sample(x0, tt, torch.randn(x0.shape, generator=g))
-            x0_hat = model.diffusion.predict_x0(x_t, tt, model.denoiser(x_t, tt, f_ref=f_ref))
+            x0_hat = model.diffusion.predict_x0(x_t, tt, model.denoiser(x_t, tt, f_ref=f_ref, ref=ref))
             out[f"x0_err_t{t}"] = float(((x0_hat - x0).norm(dim=-1) / s).median())
     return out
 

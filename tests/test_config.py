@@ -42,6 +42,8 @@ def test_overrides():
     ("diffusion.schedule=cosine", "diffusion.schedule must be one of"),
     ("diffusion.timesteps=10", "no geometric schedule"),
     ("data.rotate_up=1", "must be true or false"),
+    ("model.output=x0", "model.output must be one of eps, ref-offset, ref-precond"),
+    ("train.loss_weighting=precond", "needs model.output=ref-precond"),
 ])
 def test_validation_messages(override, message):
     with pytest.raises(PdtError, match=message):

@@ -75,6 +75,69 @@ def test_normals_required_when_configured():
         model.encode(ref)
 
 
+def test_ref_offset_output():
+    """model.output=ref-offset: the head is x0 - scale * ref, returned as the equivalent eps."""
+    import dataclasses
+
+    from pdt.diffusion.ddpm import Diffusion
+    from pdt.diffusion.schedules import get_schedule
+
+    diff = Diffusion(get_schedule("exponential", 1000))
+    cfg = dataclasses.replace(CFG, output="ref-offset")
+    ref, normals, x_t, t = _inputs()
+    t = torch.tensor([0, 999])
+    model = Denoiser(cfg, diff.alpha_bar, 2.0)
+    # DiT zero init: the untrained network's x0 estimate is exactly its reference points
+    x0_hat = diff.predict_x0(x_t, t, model(x_t, t, ref=ref, normals=normals))
+    assert torch.allclose(x0_hat, 2.0 * ref, atol=1e-4)
+    # trained weights: the eps it returns is the closed form of its own x0 estimate, at any t
+    model = _randomise(model).double()
+    ref, normals, x_t = ref.double(), normals.double(), x_t.double()
+    t = torch.tensor([5, 700])
+    eps = model(x_t, t, ref=ref, normals=normals)
+    offset = model.final(_tokens(model, x_t, t, ref, normals), model.t_embed(t))
+    ab = torch.as_tensor(diff.alpha_bar, dtype=torch.float64)[t].view(-1, 1, 1)
+    assert torch.allclose(eps, (x_t - ab.sqrt() * (2.0 * ref + offset)) / (1 - ab).sqrt(), atol=1e-4)
+    assert not torch.allclose(offset, torch.zeros_like(offset))
+    with pytest.raises(ValueError, match="ref"):
+        model(x_t, t, f_ref=model.encode(ref, normals))
+    with pytest.raises(ValueError, match="alpha_bar"):
+        Denoiser(cfg)
+
+
+def test_ref_precond_output():
+    """model.output=ref-precond: x0 = r + c_skip (x_t / sqrt(abar) - r) + c_out head (EDM, prior at r)."""
+    import dataclasses
+
+    from pdt.diffusion.ddpm import Diffusion
+    from pdt.diffusion.schedules import get_schedule
+
+    diff = Diffusion(get_schedule("exponential", 1000))
+    cfg = dataclasses.replace(CFG, output="ref-precond", sigma_data=0.15)
+    model = _randomise(Denoiser(cfg, diff.alpha_bar, 2.0)).double()
+    ref, normals, x_t, _ = (a.double() if a.is_floating_point() else a for a in _inputs())
+    t = torch.tensor([3, 999])
+    eps = model(x_t, t, ref=ref, normals=normals)
+    head = model.final(_tokens(model, x_t, t, ref, normals), model.t_embed(t))
+    ab = torch.as_tensor(diff.alpha_bar, dtype=torch.float64)[t].view(-1, 1, 1)
+    sigma2, sd2 = (1 - ab) / ab, 0.15**2
+    r, y = 2.0 * ref, x_t / ab.sqrt()
+    x0 = r + sd2 / (sigma2 + sd2) * (y - r) + (sigma2 * sd2 / (sigma2 + sd2)).sqrt() * head
+    assert torch.allclose(diff.predict_x0(x_t, t, eps), x0, atol=1e-6)
+    # the limits: almost clean (t = 3) the estimate starts at y, at t = T - 1 at the reference point
+    zero = Denoiser(cfg, diff.alpha_bar, 2.0).double()
+    x0_zero = diff.predict_x0(x_t, t, zero(x_t, t, ref=ref, normals=normals))
+    assert torch.allclose(x0_zero[0], y[0], atol=1e-3) and torch.allclose(x0_zero[1], r[1], atol=1e-3)
+
+
+def _tokens(model, x_t, t, ref, normals):
+    tokens = model.encode(ref, normals) + model.pos_embed(x_t)
+    c = model.t_embed(t)
+    for block in model.blocks:
+        tokens = block(tokens, c)
+    return tokens
+
+
 def voxelize_naive(features, points, r):
     b, c, n = features.shape
     grid = torch.zeros(b, c, r, r, r, dtype=features.dtype)

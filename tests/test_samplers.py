@@ -77,5 +77,11 @@ def test_loss_weightings():
     assert torch.allclose(got, (per_example * w.float()).mean())
     hi = torch.tensor([990, 995, 999, 999])  # all SNR < 5: identical to uniform
     assert torch.allclose(d.loss(zero, x0, hi, noise, weighting="min-snr"), d.loss(zero, x0, hi, noise))
+    # precond: weight (1/SNR + sd^2) / sd^2, i.e. 1 where x_t is clean, growing with the noise
+    sd = 0.15
+    wp = (1.0 / snr + sd**2) / sd**2
+    got = d.loss(zero, x0, t, noise, weighting="precond", sigma_data=sd)
+    assert torch.allclose(got, (per_example * wp.float()).mean())
+    assert abs(float(wp[0]) - 1.0) < 1e-3 and float(wp[3]) > 1e4
     with pytest.raises(ValueError, match="weighting"):
         d.loss(zero, x0, t, noise, weighting="snr")

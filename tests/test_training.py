@@ -45,8 +45,9 @@ def test_exact_resume(tmp_path):
     assert [r["step"] for r in lines] == [2, 4, 6] and all(r["loss"] > 0 and r["points_per_s"] > 0 for r in lines)
 
 
-def test_checkpoint_round_trip(tmp_path):
-    cfg = load_config("tiny", SMALL + ["train.steps=2"])
+@pytest.mark.parametrize("output", ["eps", "ref-offset"])
+def test_checkpoint_round_trip(tmp_path, output):
+    cfg = load_config("tiny", SMALL + ["train.steps=2", f"model.output={output}"])
     t = Trainer(cfg, tmp_path, progress=False)
     path = t.fit()
     c2, tensors, state = load_checkpoint(path)
@@ -56,6 +57,12 @@ def test_checkpoint_round_trip(tmp_path):
     ema = api.load(path)
     assert all(torch.equal(v, t.ema.state_dict()[k]) for k, v in ema.denoiser.state_dict().items())
     assert model.config == cfg and ema.step == 2
+    # the reloaded network computes what the trained one does (ref-offset: schedule rebuilt from config)
+    ref = torch.rand(1, 64, 3) - 0.5
+    nrm = torch.nn.functional.normalize(torch.randn(1, 64, 3), dim=-1)
+    x_t, tt = torch.randn(1, 64, 3), torch.tensor([500])
+    with torch.no_grad():
+        assert torch.allclose(model.denoiser(x_t, tt, ref=ref, normals=nrm), t.model(x_t, tt, ref=ref, normals=nrm))
 
 
 def test_resume_needs_checkpoint_and_same_model(tmp_path):

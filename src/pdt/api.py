@@ -152,7 +152,7 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     n_steps = steps if steps else (sc.steps or None)
     total = len(respaced_steps(model.diffusion.T, n_steps))
     bar = tqdm(total=total, desc="sample", disable=not progress, dynamic_ncols=True)
-    result = run_sampler(lambda x, t: net(x, t, f_ref=f_ref), x_T, model.diffusion, steps=n_steps,
+    result = run_sampler(lambda x, t: net(x, t, f_ref=f_ref, ref=ref_t), x_T, model.diffusion, steps=n_steps,
                          method=sampler or sc.sampler, guidance=guidance, generator=gen,
                          callback=lambda *a: (bar.update(1), callback(*a) if callback else None),
                          record_every=trajectory_every)

@@ -15,6 +15,9 @@ from typing import Any
 from pdt.errors import PdtError
 
 
+OUTPUTS = ("eps", "ref-offset", "ref-precond")
+
+
 @dataclass
 class ModelConfig:
     width: int = 128  # token width C of the DiT (and of F_ref, F_pos)
@@ -28,9 +31,17 @@ class ModelConfig:
     # diffusion: the PDT denoiser; regression: the paper's feed-forward baseline (PVCNN + per-point
     # MLP regressing F(p) directly; depth = number of residual MLP blocks)
     kind: str = "diffusion"
+    # What the diffusion denoiser's head predicts. eps: the noise (the paper). ref-offset: the
+    # offset from the token's reference point to x0, turned into the equivalent noise in closed
+    # form, so the loss, samplers and SGA see an ordinary eps-prediction network (see README).
+    output: str = "eps"
+    # ref-precond: the prior spread of x0 around scale * ref, per coordinate, in the diffusion frame
+    sigma_data: float = 0.15
 
     def validate(self) -> None:
         _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
+        _check(self.output in OUTPUTS, f"model.output must be one of {', '.join(OUTPUTS)}; got {self.output!r}")
+        _check(self.sigma_data > 0, "model.sigma_data must be > 0")
         _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")
         _check(self.width % self.heads == 0, f"model.width ({self.width}) must be divisible by model.heads ({self.heads})")
         _check(self.mlp_ratio > 0, "model.mlp_ratio must be > 0")
@@ -114,12 +125,15 @@ class TrainConfig:
     save_every: int = 0  # 0: only at the end
     max_minutes: float = 0.0  # stop early after this wall time (0: no limit); the step is recorded
     tensorboard: bool = False
-    loss_weighting: str = "uniform"  # uniform (the paper) | min-snr (weights min(SNR, snr_gamma) / SNR)
+    # uniform (the paper) | min-snr (weights min(SNR, snr_gamma) / SNR) | precond (with
+    # model.output=ref-precond: every step's head target gets the same weight, as in EDM)
+    loss_weighting: str = "uniform"
     snr_gamma: float = 5.0  # the cap of min-snr weighting
 
     def validate(self) -> None:
         _check(self.steps >= 1, "train.steps must be >= 1")
-        _check(self.loss_weighting in ("uniform", "min-snr"), "train.loss_weighting must be uniform or min-snr")
+        _check(self.loss_weighting in ("uniform", "min-snr", "precond"),
+               "train.loss_weighting must be uniform, min-snr or precond")
         _check(self.snr_gamma > 0, "train.snr_gamma must be > 0")
         _check(self.batch_size >= 1, "train.batch_size must be >= 1")
         _check(self.lr > 0, "train.lr must be > 0")
@@ -165,6 +179,8 @@ class Config:
     def validate(self) -> None:
         for part in (self.model, self.diffusion, self.data, self.train, self.sample):
             part.validate()
+        _check(self.train.loss_weighting != "precond" or self.model.output == "ref-precond",
+               "train.loss_weighting=precond needs model.output=ref-precond")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

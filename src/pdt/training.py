@@ -126,7 +126,11 @@ def build_shapes(cfg: Config, progress: bool = False) -> ShapeDataset:
 
 def build_model(cfg: Config) -> torch.nn.Module:
     """The network named by cfg.model.kind: the PDT denoiser or the feed-forward regression baseline."""
-    return (Regressor if cfg.model.kind == "regression" else Denoiser)(cfg.model)
+    if cfg.model.kind == "regression":
+        return Regressor(cfg.model)
+    if cfg.model.output != "eps":
+        return Denoiser(cfg.model, build_diffusion(cfg).alpha_bar, cfg.diffusion.scale)
+    return Denoiser(cfg.model)
 
 
 def build_diffusion(cfg: Config) -> Diffusion:
@@ -177,7 +181,8 @@ class Trainer:
                 loss = torch.nn.functional.mse_loss(self.net(ref, normals).float(), x0)
             else:
                 loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise,
-                                           weighting=tc.loss_weighting, snr_gamma=tc.snr_gamma)
+                                           weighting=tc.loss_weighting, snr_gamma=tc.snr_gamma,
+                                           sigma_data=self.cfg.model.sigma_data)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip > 0:

@@ -53,7 +53,7 @@ class Diffusion:
         return ab / (1.0 - ab)
 
     def loss(self, eps_fn, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor,
-             weighting: str = "uniform", snr_gamma: float = 5.0) -> torch.Tensor:
+             weighting: str = "uniform", snr_gamma: float = 5.0, sigma_data: float = 0.15) -> torch.Tensor:
         """MSE between the true noise and eps_fn(x_t, t).
 
         weighting "uniform": the plain mean over every example (the paper, and DDPM's L_simple).
@@ -61,13 +61,19 @@ class Diffusion:
         prediction): the steps where x_t is almost clean (SNR >> gamma), whose noise can only be
         read off to the precision of x0 itself, stop dominating the gradient, and the high-noise
         steps, where the structure is decided, get their full share.
+        "precond": weight (sigma_t^2 + sigma_data^2) / sigma_data^2 with sigma_t^2 = 1 / SNR_t: for
+        the denoiser's "ref-precond" output, whose head error is sigma_data / sqrt(sigma_t^2 +
+        sigma_data^2) times smaller in eps, this is the plain MSE of the head's target (EDM's weighting).
         """
         x_t = self.q_sample(x0, t, noise)
         err = (eps_fn(x_t, t).float() - noise) ** 2
         if weighting == "uniform":
             return torch.mean(err)
-        if weighting != "min-snr":
-            raise ValueError(f"unknown loss weighting {weighting!r}; use uniform or min-snr")
         snr = self.snr(t)
-        w = (torch.clamp(snr, max=snr_gamma) / snr).to(err.dtype)
+        if weighting == "min-snr":
+            w = (torch.clamp(snr, max=snr_gamma) / snr).to(err.dtype)
+        elif weighting == "precond":
+            w = ((1.0 / snr + sigma_data**2) / sigma_data**2).to(err.dtype)
+        else:
+            raise ValueError(f"unknown loss weighting {weighting!r}; use uniform, min-snr or precond")
         return torch.mean(err.flatten(1).mean(dim=1) * w)

@@ -31,9 +31,30 @@ class FourierEmbedding(nn.Module):
 
 
 class Denoiser(nn.Module):
-    def __init__(self, cfg: ModelConfig):
+    """What the head predicts (cfg.output); forward always returns eps.
+
+    "eps" (the paper): the head is eps. The other two build the network's x0 estimate around the
+    token's own reference point r = scale * ref and return the equivalent eps,
+    (x_t - sqrt(abar_t) x0) / sqrt(1 - abar_t); they need the schedule's alpha_bar (T,), the
+    diffusion scale, and `ref` in every call.
+    - "ref-offset": x0 = r + head.
+    - "ref-precond": EDM's preconditioning (Karras et al. 2022) with the prior x0 ~ N(r, sigma_d^2):
+      with y = x_t / sqrt(abar_t) = x0 + sigma_t eps, sigma_t^2 = (1 - abar_t) / abar_t,
+      x0 = r + c_skip (y - r) + c_out head, c_skip = sigma_d^2 / (sigma_t^2 + sigma_d^2),
+      c_out = sigma_t sigma_d / sqrt(sigma_t^2 + sigma_d^2). At high noise x0 starts at r, at low
+      noise at y, and the head's target has unit scale at every t.
+    """
+
+    def __init__(self, cfg: ModelConfig, alpha_bar=None, scale: float | None = None):
         super().__init__()
         self.cfg = cfg
+        if cfg.output != "eps":
+            if alpha_bar is None or scale is None:
+                raise ValueError("model.output=ref-offset needs the schedule's alpha_bar and the diffusion scale")
+            ab = torch.as_tensor(alpha_bar, dtype=torch.float64)
+            self.register_buffer("sqrt_ab", ab.sqrt().float(), persistent=False)
+            self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt().float(), persistent=False)
+            self.scale = float(scale)
         self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
         self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
         self.t_embed = TimestepEmbedder(cfg.width)
@@ -69,6 +90,7 @@ class Denoiser(nn.Module):
         """x_t: (B, N, 3) noisy points (diffusion frame), t: (B,) step indices -> eps (B, N, 3).
 
         Pass f_ref = encode(ref, normals) (B, N, C) when sampling; in training pass ref/normals.
+        With cfg.output "ref-offset", pass ref (unit box) as well, also when f_ref is given.
         """
         if f_ref is None:
             f_ref = self.encode(ref, normals)
@@ -76,7 +98,20 @@ class Denoiser(nn.Module):
         c = self.t_embed(t)  # (B, C)
         for block in self.blocks:
             tokens = block(tokens, c)
-        return self.final(tokens, c)  # (B, N, 3)
+        head = self.final(tokens, c)  # (B, N, 3)
+        if self.cfg.output == "eps":
+            return head
+        if ref is None:
+            raise ValueError("model.output=ref-offset: pass the reference points (ref=...)")
+        r, x_t = ref.to(head.dtype) * self.scale, x_t.to(head.dtype)
+        sa, s1 = self.sqrt_ab[t].view(-1, 1, 1), self.sqrt_1m_ab[t].view(-1, 1, 1)
+        if self.cfg.output == "ref-offset":
+            x0 = r + head
+        else:
+            sigma, sd = s1 / sa, self.cfg.sigma_data
+            norm = (sigma**2 + sd**2).sqrt()
+            x0 = r + (sd**2 / norm**2) * (x_t / sa - r) + (sigma * sd / norm) * head
+        return (x_t - sa * x0) / s1
 
 
 def parameter_count(model: nn.Module) -> int:
