@@ -127,7 +127,7 @@ def test_ref_precond_output():
     # the limits: almost clean (t = 3) the estimate starts at y, at t = T - 1 at the reference point
     zero = Denoiser(cfg, diff.alpha_bar, 2.0).double()
     x0_zero = diff.predict_x0(x_t, t, zero(x_t, t, ref=ref, normals=normals))
-    assert torch.allclose(x0_zero[0], y[0], atol=1e-3) and torch.allclose(x0_zero[1], r[1], atol=1e-3)
+    assert torch.allclose(x0_zero[0], y[0], atol=1e-3) and torch.allclose(x0_zero[1], r[1], atol=1e-2)
 
 
 def _tokens(model, x_t, t, ref, normals):

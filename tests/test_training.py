@@ -13,6 +13,8 @@ from safetensors.torch import load_file
 from pdt import api
 from pdt.checkpoint import load_checkpoint
 from pdt.config import load_config
+from pdt.data.procedural import procedural_shapes
+from pdt.geometry.io import Mesh
 from pdt.errors import PdtError
 from pdt.training import Trainer
 
@@ -63,6 +65,10 @@ def test_checkpoint_round_trip(tmp_path, output):
     x_t, tt = torch.randn(1, 64, 3), torch.tensor([500])
     with torch.no_grad():
         assert torch.allclose(model.denoiser(x_t, tt, ref=ref, normals=nrm), t.model(x_t, tt, ref=ref, normals=nrm))
+    # and it samples through the public API (ref-offset / ref-precond need the reference points there)
+    shape = procedural_shapes(1, seed=3)[0]
+    res = api.sample(ema, Mesh(shape.vertices, shape.faces), steps=4, num_points=64)
+    assert res.points.shape == (64, 3) and np.isfinite(res.points).all()
 
 
 def test_resume_needs_checkpoint_and_same_model(tmp_path):

@@ -52,8 +52,8 @@ class Denoiser(nn.Module):
             if alpha_bar is None or scale is None:
                 raise ValueError("model.output=ref-offset needs the schedule's alpha_bar and the diffusion scale")
             ab = torch.as_tensor(alpha_bar, dtype=torch.float64)
-            self.register_buffer("sqrt_ab", ab.sqrt().float(), persistent=False)
-            self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt().float(), persistent=False)
+            self.register_buffer("sqrt_ab", ab.sqrt(), persistent=False)  # float64, cast at use
+            self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt(), persistent=False)
             self.scale = float(scale)
         self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
         self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
@@ -104,7 +104,8 @@ class Denoiser(nn.Module):
         if ref is None:
             raise ValueError("model.output=ref-offset: pass the reference points (ref=...)")
         r, x_t = ref.to(head.dtype) * self.scale, x_t.to(head.dtype)
-        sa, s1 = self.sqrt_ab[t].view(-1, 1, 1), self.sqrt_1m_ab[t].view(-1, 1, 1)
+        sa = self.sqrt_ab[t].to(head.dtype).view(-1, 1, 1)
+        s1 = self.sqrt_1m_ab[t].to(head.dtype).view(-1, 1, 1)
         if self.cfg.output == "ref-offset":
             x0 = r + head
         else:
