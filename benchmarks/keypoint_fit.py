@@ -14,7 +14,9 @@ mesh files (`--meshes`, keypoints = their welded unique vertices):
 
 Run from the repository root:
   PYTHONPATH=src .venv/bin/python benchmarks/keypoint_fit.py CKPT [CKPT ...] [--seed S] [--count K]
-      [--num-shapes N] [--meshes LIST.txt] [--steps 100]
+      [--num-shapes N] [--meshes LIST.txt] [--steps 100] [--min-cluster M [M ...]]
+--min-cluster re-clusters the same sampled points with other minimum cluster sizes (tune it on
+training shapes, not on the evaluation set).
 """
 from __future__ import annotations
 
@@ -33,17 +35,21 @@ from pdt.data.artist import find_meshes, load_artist_mesh  # noqa: E402
 from pdt.data.artist_procedural import artist_shapes  # noqa: E402
 from pdt.data.dataset import ShapeDataset  # noqa: E402
 from pdt.evaluation.metrics import keypoint_recovery  # noqa: E402
+from pdt.geometry.clustering import cluster  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 T_PROBES = (300, 600, 900)
 
 
-def fit(model, shape, steps: int, tol: float, seed: int) -> dict[str, float]:
+def fit(model, shape, steps: int, tol: float, seed: int, min_clusters=()) -> dict[str, float]:
     tr = pdt.sample(model, Mesh(shape.vertices, shape.faces), steps=steps, seed=seed)
     norm = tr.normalization
     gt, pts, st = norm.apply(shape.targets), norm.apply(tr.points), norm.apply(tr.structure)
     out = {"point_dist": float(np.median(cKDTree(gt).query(pts)[0]))}
     out.update(keypoint_recovery(st, gt, tol))
+    for m in min_clusters:  # the same points, clustered again with another minimum cluster size
+        rec = keypoint_recovery(cluster(pts, model.config.sample.threshold, m).centroids, gt, tol)
+        out[f"recall_m{m}"], out[f"precision_m{m}"] = rec["recall"], rec["precision"]
     # x0 estimates from freshly noised inputs (shapes are already in the unit box)
     item = ShapeDataset([shape], model.config.data.num_points).draw(0, np.random.default_rng(seed))
     s = model.config.diffusion.scale
@@ -68,6 +74,8 @@ def main() -> None:
     ap.add_argument("--meshes", default=None, help="a folder or list file of meshes to measure as well")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--tol", type=float, default=0.02)
+    ap.add_argument("--min-cluster", type=int, nargs="*", default=[],
+                    help="also report recall/precision with these minimum cluster sizes (same points)")
     a = ap.parse_args()
     print_header("keypoint fit")
     sets = {}
@@ -76,13 +84,14 @@ def main() -> None:
     if a.meshes:
         sets[f"meshes {a.meshes}"] = [load_artist_mesh(p) for p in find_meshes(a.meshes)]
     keys = ["recall", "precision", "point_dist"] + [f"x0_err_t{t}" for t in T_PROBES]
+    keys += [f"{k}_m{m}" for m in a.min_cluster for k in ("recall", "precision")]
     for name, shapes in sets.items():
         print(f"\n{name}: {len(shapes)} shapes, {a.steps} sampling steps, tolerance {a.tol}")
         print("| checkpoint | step | " + " | ".join(keys) + " |")
         print("|---" * (len(keys) + 2) + "|")
         for ck in a.checkpoints:
             model = pdt.load(ck)
-            rows = [fit(model, s, a.steps, a.tol, seed=i) for i, s in enumerate(shapes)]
+            rows = [fit(model, s, a.steps, a.tol, seed=i, min_clusters=a.min_cluster) for i, s in enumerate(shapes)]
             means = [np.mean([r[k] for r in rows]) for k in keys]
             print(f"| {ck} | {model.step} | " + " | ".join(f"{m:.3f}" for m in means) + " |", flush=True)
 

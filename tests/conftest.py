@@ -15,6 +15,14 @@ def trained_tiny(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def trained_tiny_precond(tmp_path_factory):
+    """The same as trained_tiny with model.output=ref-precond and train.loss_weighting=precond."""
+    cfg = load_config("tiny", ["train.max_minutes=2", "model.output=ref-precond", "train.loss_weighting=precond"])
+    path = api.train(cfg, tmp_path_factory.mktemp("tiny-precond"), progress=False)
+    return path, api.load(path), procedural_shapes(cfg.data.num_shapes, cfg.data.seed)
+
+
+@pytest.fixture(scope="session")
 def trained_joints(tmp_path_factory):
     """(checkpoint path, loaded model, its training characters as (Shape, Rig)): the tiny-joints
     preset on three fixed procedural characters, <= 2.5 minutes of training."""

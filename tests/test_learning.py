@@ -12,6 +12,7 @@ from pdt import api
 from pdt.evaluation import keypoint_recovery
 from pdt.geometry.io import Mesh
 from pdt.models.denoiser import Denoiser
+from pdt.training import build_model
 
 MIN_CLUSTER = 5  # drop clumps of fewer than 5 of the 256 points (2%)
 
@@ -50,3 +51,18 @@ def test_untrained_network_fails_the_bar(trained):
     for shape in shapes:
         _, rec = recovery(untrained, shape, "none", 0)
         assert min(rec["recall"], rec["precision"]) < 0.9, rec
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_ref_precond_recovers_training_shape_vertices(trained_tiny_precond, index):
+    """model.output=ref-precond (with its loss weighting) meets the same bar in the same time."""
+    _, model, shapes = trained_tiny_precond
+    assert model.config.model.output == "ref-precond"
+    shape = shapes[index]
+    res, rec = recovery(model, shape, "none", index)
+    print(f"ref-precond shape {index}: {len(shape.targets)} vertices, {len(res.structure)} keypoints, {rec}, "
+          f"step {model.step}")
+    assert rec["recall"] >= 0.9 and rec["precision"] >= 0.9, rec
+    untrained = api.PDTModel(model.config, build_model(model.config).eval(), model.diffusion, 0, model.device)
+    _, rec0 = recovery(untrained, shape, "none", index)
+    assert min(rec0["recall"], rec0["precision"]) < 0.9, rec0
