@@ -32,8 +32,9 @@ class ModelConfig:
     # MLP regressing F(p) directly; depth = number of residual MLP blocks)
     kind: str = "diffusion"
     # What the diffusion denoiser's head predicts. eps: the noise (the paper). ref-offset: the
-    # offset from the token's reference point to x0, turned into the equivalent noise in closed
-    # form, so the loss, samplers and SGA see an ordinary eps-prediction network (see README).
+    # offset from the token's reference point to x0; ref-precond: EDM's preconditioning around the
+    # reference point. Both are turned into the equivalent noise in closed form, so the loss,
+    # samplers and SGA see an ordinary eps-prediction network (see models/denoiser.py, README).
     output: str = "eps"
     # ref-precond: the prior spread of x0 around scale * ref, per coordinate, in the diffusion frame
     sigma_data: float = 0.15

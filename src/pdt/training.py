@@ -128,9 +128,7 @@ def build_model(cfg: Config) -> torch.nn.Module:
     """The network named by cfg.model.kind: the PDT denoiser or the feed-forward regression baseline."""
     if cfg.model.kind == "regression":
         return Regressor(cfg.model)
-    if cfg.model.output != "eps":
-        return Denoiser(cfg.model, build_diffusion(cfg).alpha_bar, cfg.diffusion.scale)
-    return Denoiser(cfg.model)
+    return Denoiser(cfg.model, build_diffusion(cfg).alpha_bar, cfg.diffusion.scale)
 
 
 def build_diffusion(cfg: Config) -> Diffusion:

@@ -50,7 +50,7 @@ class Denoiser(nn.Module):
         self.cfg = cfg
         if cfg.output != "eps":
             if alpha_bar is None or scale is None:
-                raise ValueError("model.output=ref-offset needs the schedule's alpha_bar and the diffusion scale")
+                raise ValueError(f"model.output={cfg.output} needs the schedule's alpha_bar and the diffusion scale")
             ab = torch.as_tensor(alpha_bar, dtype=torch.float64)
             self.register_buffer("sqrt_ab", ab.sqrt(), persistent=False)  # float64, cast at use
             self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt(), persistent=False)
@@ -90,7 +90,7 @@ class Denoiser(nn.Module):
         """x_t: (B, N, 3) noisy points (diffusion frame), t: (B,) step indices -> eps (B, N, 3).
 
         Pass f_ref = encode(ref, normals) (B, N, C) when sampling; in training pass ref/normals.
-        With cfg.output "ref-offset", pass ref (unit box) as well, also when f_ref is given.
+        With cfg.output other than "eps", pass ref (unit box) as well, also when f_ref is given.
         """
         if f_ref is None:
             f_ref = self.encode(ref, normals)
@@ -102,7 +102,7 @@ class Denoiser(nn.Module):
         if self.cfg.output == "eps":
             return head
         if ref is None:
-            raise ValueError("model.output=ref-offset: pass the reference points (ref=...)")
+            raise ValueError(f"model.output={self.cfg.output}: pass the reference points (ref=...)")
         r, x_t = ref.to(head.dtype) * self.scale, x_t.to(head.dtype)
         sa = self.sqrt_ab[t].to(head.dtype).view(-1, 1, 1)
         s1 = self.sqrt_1m_ab[t].to(head.dtype).view(-1, 1, 1)
