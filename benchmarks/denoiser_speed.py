@@ -1,5 +1,5 @@
 """Denoiser throughput on CPU: float32 vs bfloat16 autocast, forward and forward+backward, against
-this machine's dense matmul rate, all measured side by side in one run (interleaved, medians).
+this machine's dense matmul rate, all measured side by side in one run (interleaved; medians and bests).
 
 Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denoiser_speed.py [--quick]
 """
@@ -114,27 +114,30 @@ def main() -> None:
                     break
             for k in keys:
                 rows.append(dict(preset=preset, params=params, n=n, prec=k[0], pass_=k[1],
-                                 s=median(times[k]), gflop=flops[k], all=times[k]))
+                                 s=median(times[k]), best=min(times[k]), gflop=flops[k], all=times[k]))
         del net, meta_net
 
     rate = {k: max(v) for k, v in mm.items()}
     f32_mm, bf16_mm = max(rate[("f32", s)] for s in MM_SIZES), max(rate[("bf16", s)] for s in MM_SIZES)
+    # Like for like: the median step against the median matmul sample, the best step against the best.
+    f32_mm_med = max(median(mm[("f32", s)]) for s in MM_SIZES)
     print("\nDense matmul rate of this machine (best over the run, square n x n):")
     for (prec, s), v in rate.items():
         print(f"  {prec:5s} n={s}: {v:7.1f} GFLOP/s   (median of samples {median(mm[(prec, s)]):7.1f})")
-    print(f"  reference rates: float32 {f32_mm:.1f} GFLOP/s, bfloat16 {bf16_mm:.1f} GFLOP/s")
+    print(f"  reference rates: float32 {f32_mm:.1f} GFLOP/s, bfloat16 {bf16_mm:.1f} GFLOP/s (best); "
+          f"float32 {f32_mm_med:.1f} GFLOP/s (median of samples)")
 
     by_key = {(r["preset"], r["n"], r["prec"], r["pass_"]): r for r in rows}
-    print("\n| preset | N | precision | pass | ms (median) | GFLOP | GFLOP/s | / f32 matmul | / bf16 matmul "
+    print("\n| preset | N | precision | pass | ms (median) | ms (best) | GFLOP | GFLOP/s | / f32 matmul | / bf16 matmul "
           "| bf16 speed-up |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         gfs = r["gflop"] / r["s"]
         bf = f"{gfs / bf16_mm:.2f}" if r["prec"] == "bf16" else ""
         su = ""
         if r["prec"] == "bf16":
             su = f"{by_key[(r['preset'], r['n'], 'f32', r['pass_'])]['s'] / r['s']:.2f}x"
-        print(f"| {r['preset']} | {r['n']} | {r['prec']} | {r['pass_']} | {r['s'] * 1e3:.0f} | {r['gflop']:.1f} | "
+        print(f"| {r['preset']} | {r['n']} | {r['prec']} | {r['pass_']} | {r['s'] * 1e3:.0f} | {r['best'] * 1e3:.0f} | {r['gflop']:.1f} | "
               f"{gfs:.1f} | {gfs / f32_mm:.2f} | {bf} | {su} |")
     print("\nall timings (s), in repetition order (the number of values is the number of repetitions):")
     for r in rows:
@@ -143,16 +146,21 @@ def main() -> None:
     print("\nTargets:")
     k = ("paper-joints", 2048, "f32", "fwd+bwd")
     if k in by_key:
-        ratio = by_key[k]["gflop"] / by_key[k]["s"] / f32_mm
-        print(f"  (a) paper-joints N=2048 float32 fwd+bwd >= 60% of the float32 matmul rate: "
-              f"{ratio * 100:.0f}% -> {'PASS' if ratio >= 0.6 else 'FAIL'}")
+        print("  (a) paper-joints N=2048 float32 fwd+bwd >= 60% of the float32 matmul rate:")
+        for stat, step, ref in (("median step / median matmul sample", "s", f32_mm_med),
+                                ("best step / best matmul", "best", f32_mm),
+                                ("median step / best matmul (strictest)", "s", f32_mm)):
+            ratio = by_key[k]["gflop"] / by_key[k][step] / ref
+            print(f"      {stat:38s}: {ratio * 100:.0f}% -> {'PASS' if ratio >= 0.6 else 'FAIL'}")
     else:
         print("  (a) paper-joints N=2048 float32 fwd+bwd: not measured in this run")
-    print("  (b) bfloat16 autocast >= 1.8x faster than float32:")
+    print("  (b) bfloat16 autocast >= 1.8x faster than float32 (ratio of medians | ratio of bests):")
     for r in rows:
         if r["prec"] == "bf16":
-            su = by_key[(r["preset"], r["n"], "f32", r["pass_"])]["s"] / r["s"]
-            print(f"      {r['preset']:13s} N={r['n']:5d} {r['pass_']:8s}: {su:.2f}x -> {'PASS' if su >= 1.8 else 'FAIL'}")
+            f32 = by_key[(r["preset"], r["n"], "f32", r["pass_"])]
+            su, sb = f32["s"] / r["s"], f32["best"] / r["best"]
+            print(f"      {r['preset']:13s} N={r['n']:5d} {r['pass_']:8s}: {su:.2f}x -> {'PASS' if su >= 1.8 else 'FAIL'}"
+                  f" | {sb:.2f}x -> {'PASS' if sb >= 1.8 else 'FAIL'}")
     print(f"\ntotal time {time.perf_counter() - t_start:.0f} s")
 
 

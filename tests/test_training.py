@@ -47,6 +47,20 @@ def test_exact_resume(tmp_path):
     assert [r["step"] for r in lines] == [2, 4, 6] and all(r["loss"] > 0 and r["points_per_s"] > 0 for r in lines)
 
 
+def test_lr_warmup_and_decay(tmp_path):
+    """Linear warm-up over 3 steps, constant, then a linear cool-down over the last 4 of 10 steps."""
+    cfg = load_config("tiny", SMALL + ["train.steps=10", "train.decay_steps=4", "train.lr=1e-3", "train.log_every=1"])
+    t = Trainer(cfg, tmp_path, progress=False)
+    want = [1 / 3, 2 / 3, 1, 1, 1, 1, 1, 3 / 4, 2 / 4, 1 / 4]
+    assert [t.lr_at(s) for s in range(10)] == pytest.approx([1e-3 * f for f in want])
+    t.fit()
+    logged = [json.loads(s)["lr"] for s in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert logged == pytest.approx([1e-3 * f for f in want]), "the optimiser ran the scheduled LR"
+    assert t.opt.param_groups[0]["lr"] == pytest.approx(1e-3 / 4)
+    with pytest.raises(PdtError, match="decay_steps"):
+        load_config("tiny", ["train.steps=10", "train.decay_steps=11"])
+
+
 @pytest.mark.parametrize("output", ["eps", "ref-offset"])
 def test_checkpoint_round_trip(tmp_path, output):
     cfg = load_config("tiny", SMALL + ["train.steps=2", f"model.output={output}"])

@@ -118,6 +118,9 @@ class TrainConfig:
     lr: float = 3e-4
     weight_decay: float = 0.0
     warmup_steps: int = 0  # linear LR warm-up
+    # linear LR decay to zero over the last decay_steps of train.steps (0: constant LR after warm-up);
+    # a cool-down of this kind after a constant phase is the warmup-stable-decay schedule
+    decay_steps: int = 0
     grad_clip: float = 1.0  # max global grad norm; 0 disables
     ema_decay: float = 0.999
     precision: str = "float32"  # float32 | bfloat16 (autocast)
@@ -141,6 +144,7 @@ class TrainConfig:
         _check(0 <= self.ema_decay < 1, "train.ema_decay must be in [0, 1)")
         _check(self.precision in ("float32", "bfloat16"), "train.precision must be float32 or bfloat16")
         _check(self.grad_clip >= 0 and self.warmup_steps >= 0, "train.grad_clip and train.warmup_steps must be >= 0")
+        _check(0 <= self.decay_steps <= self.steps, "train.decay_steps must be in [0, train.steps]")
         _check(self.log_every >= 1 and self.save_every >= 0, "train.log_every must be >= 1, train.save_every >= 0")
 
 

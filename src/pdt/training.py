@@ -159,8 +159,12 @@ class Trainer:
 
     # --- one optimisation step -------------------------------------------------------------
     def lr_at(self, step: int) -> float:
-        w = self.cfg.train.warmup_steps
-        return self.cfg.train.lr * (min(1.0, (step + 1) / w) if w > 0 else 1.0)
+        tc = self.cfg.train
+        w, d = tc.warmup_steps, tc.decay_steps
+        factor = min(1.0, (step + 1) / w) if w > 0 else 1.0
+        if d > 0:  # 1 until steps - d, then linearly down to 1/d at the last step
+            factor *= min(1.0, max(0.0, (tc.steps - step) / d))
+        return tc.lr * factor
 
     def train_step(self, batch: dict[str, torch.Tensor]) -> float:
         tc = self.cfg.train

@@ -48,8 +48,10 @@ class Attention(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, n, c = x.shape
-        qkv = self.qkv(x).view(b, n, 3, self.heads, c // self.heads).permute(2, 0, 3, 1, 4)
-        out = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])  # (B, H, N, C/H)
+        # unbind (not qkv[0], qkv[1], qkv[2]): its backward is one stack into the fused qkv gradient,
+        # not three zero-filled full-size buffers summed; q, k, v stay strided views of one matmul.
+        q, k, v = (y.transpose(1, 2) for y in self.qkv(x).view(b, n, 3, self.heads, c // self.heads).unbind(2))
+        out = F.scaled_dot_product_attention(q, k, v)  # (B, H, N, C/H)
         return self.proj(out.transpose(1, 2).reshape(b, n, c))
 
 
