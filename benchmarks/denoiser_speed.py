@@ -151,7 +151,7 @@ def main() -> None:
                                 ("best step / best matmul", "best", f32_mm),
                                 ("median step / best matmul (strictest)", "s", f32_mm)):
             ratio = by_key[k]["gflop"] / by_key[k][step] / ref
-            print(f"      {stat:38s}: {ratio * 100:.0f}% -> {'PASS' if ratio >= 0.6 else 'FAIL'}")
+            print(f"      {stat:38s}: {ratio * 100:.1f}% -> {'PASS' if ratio >= 0.6 else 'FAIL'}")
     else:
         print("  (a) paper-joints N=2048 float32 fwd+bwd: not measured in this run")
     print("  (b) bfloat16 autocast >= 1.8x faster than float32 (ratio of medians | ratio of bests):")
