@@ -1,12 +1,16 @@
 """Denoiser throughput on CPU: float32 vs bfloat16 autocast, forward and forward+backward, against
 this machine's dense matmul rate, all measured side by side in one run (interleaved; medians and bests).
 
+The table also reports the minor page faults of the timed calls (fresh pages the kernel had to map
+and zero), the allocator's share of a step's system time.
+
 Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denoiser_speed.py [--quick]
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import time
 
@@ -61,6 +65,11 @@ def make_case(net: Denoiser, n: int, precision: str, backward: bool):
     return fwd_bwd if backward else fwd
 
 
+def minor_faults() -> int:
+    """Minor page faults of this process so far (fresh pages the kernel had to map and zero)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def main() -> None:
     a = parse_args()
     if a.threads:
@@ -100,12 +109,15 @@ def main() -> None:
                 for fn in cases.values():
                     fn()  # warm-up (allocator, oneDNN primitives); heavy cases amortise it anyway
             times = {k: [] for k in cases}
+            faults = {k: [] for k in cases}
             t_group = time.perf_counter()
             for r in range(a.repeats):
                 order = keys[r % len(keys):] + keys[:r % len(keys)]  # rotate to spread drift evenly
                 t_rep = time.perf_counter()
                 for k in order:
+                    f0 = minor_faults()
                     times[k].append(timed(cases[k]))
+                    faults[k].append(minor_faults() - f0)
                 sample_matmul(1)  # the matmul rate is sampled between repetitions too
                 now = time.perf_counter()
                 print(f"  [{preset} N={n}] repeat {r + 1}/{a.repeats} done ({now - t_start:.0f} s elapsed)",
@@ -114,7 +126,8 @@ def main() -> None:
                     break
             for k in keys:
                 rows.append(dict(preset=preset, params=params, n=n, prec=k[0], pass_=k[1],
-                                 s=median(times[k]), best=min(times[k]), gflop=flops[k], all=times[k]))
+                                 s=median(times[k]), best=min(times[k]), gflop=flops[k], all=times[k],
+                                 faults=median(faults[k])))
         del net, meta_net
 
     rate = {k: max(v) for k, v in mm.items()}
@@ -129,8 +142,8 @@ def main() -> None:
 
     by_key = {(r["preset"], r["n"], r["prec"], r["pass_"]): r for r in rows}
     print("\n| preset | N | precision | pass | ms (median) | ms (best) | GFLOP | GFLOP/s | / f32 matmul | / bf16 matmul "
-          "| bf16 speed-up |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "| bf16 speed-up | minor page faults (median) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         gfs = r["gflop"] / r["s"]
         bf = f"{gfs / bf16_mm:.2f}" if r["prec"] == "bf16" else ""
@@ -138,7 +151,7 @@ def main() -> None:
         if r["prec"] == "bf16":
             su = f"{by_key[(r['preset'], r['n'], 'f32', r['pass_'])]['s'] / r['s']:.2f}x"
         print(f"| {r['preset']} | {r['n']} | {r['prec']} | {r['pass_']} | {r['s'] * 1e3:.0f} | {r['best'] * 1e3:.0f} | {r['gflop']:.1f} | "
-              f"{gfs:.1f} | {gfs / f32_mm:.2f} | {bf} | {su} |")
+              f"{gfs:.1f} | {gfs / f32_mm:.2f} | {bf} | {su} | {r['faults']:.0f} |")
     print("\nall timings (s), in repetition order (the number of values is the number of repetitions):")
     for r in rows:
         print(f"  {r['preset']} N={r['n']} {r['prec']} {r['pass_']}: {', '.join(f'{x:.3f}' for x in r['all'])}")
