@@ -76,6 +76,29 @@ def autocast(precision: str):
     return torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else nullcontext()
 
 
+def make_case(net: torch.nn.Module, n: int, precision: str, backward: bool):
+    """One denoiser call (encode + forward, and the backward of an MSE when `backward`) on fixed
+    inputs of N points, batch 1, in `precision` ("f32" or "bf16" autocast)."""
+    dev = next(net.parameters()).device  # "meta" for FLOP counting without computing
+    g = torch.Generator().manual_seed(0)
+    ref = (torch.rand(1, n, 3, generator=g) - 0.5).to(dev)
+    normals = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1).to(dev)
+    x_t = torch.randn(1, n, 3, generator=g).to(dev)
+    t = torch.tensor([500], device=dev)
+
+    def fwd():
+        with torch.no_grad(), autocast(precision):
+            return net(x_t, t, f_ref=net.encode(ref, normals))
+
+    def fwd_bwd():
+        net.zero_grad(set_to_none=True)
+        with autocast(precision):
+            eps = net(x_t, t, f_ref=net.encode(ref, normals))
+        eps.float().square().mean().backward()
+
+    return fwd_bwd if backward else fwd
+
+
 def timed(fn) -> float:
     t0 = time.perf_counter()
     fn()

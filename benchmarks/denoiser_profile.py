@@ -21,7 +21,7 @@ import torch  # noqa: E402
 from torch.profiler import ProfilerActivity, profile  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
-from _common import FLOP_MAPPING, matmul_rate, print_header, randomize_  # noqa: E402
+from _common import FLOP_MAPPING, make_case, matmul_rate, print_header, randomize_  # noqa: E402
 from pdt.config import load_config  # noqa: E402
 from pdt.models.denoiser import Denoiser  # noqa: E402
 
@@ -50,16 +50,10 @@ def main() -> None:
     print_header(f"denoiser_profile: {a.preset} N={a.points} float32 forward+backward, batch 1")
     torch.manual_seed(0)
     net = randomize_(Denoiser(load_config(a.preset).model))
-    g = torch.Generator().manual_seed(0)
-    ref = torch.rand(1, a.points, 3, generator=g) - 0.5
-    nrm = torch.nn.functional.normalize(torch.randn(1, a.points, 3, generator=g), dim=-1)
-    x_t, t = torch.randn(1, a.points, 3, generator=g), torch.tensor([500])
+    steps = {bf16: make_case(net, a.points, "bf16" if bf16 else "f32", True) for bf16 in (False, True)}
 
     def step(bf16: bool = False):
-        net.zero_grad(set_to_none=True)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            eps = net(x_t, t, f_ref=net.encode(ref, nrm))
-        eps.float().square().mean().backward()
+        steps[bf16]()
 
     step()
     flops = defaultdict(float)

@@ -17,7 +17,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import torch  # noqa: E402
 
-from _common import autocast, count_flops, matmul_rate, median, print_header, randomize_, timed  # noqa: E402
+from _common import count_flops, make_case, matmul_rate, median, print_header, randomize_, timed  # noqa: E402
 from pdt.config import load_config  # noqa: E402
 from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 
@@ -42,27 +42,6 @@ def parse_args() -> argparse.Namespace:
     if a.quick:
         a.presets, a.points, a.repeats = ["small"], [2048], 2
     return a
-
-
-def make_case(net: Denoiser, n: int, precision: str, backward: bool):
-    dev = next(net.parameters()).device  # "meta" for FLOP counting without computing
-    g = torch.Generator().manual_seed(0)
-    ref = (torch.rand(1, n, 3, generator=g) - 0.5).to(dev)
-    normals = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1).to(dev)
-    x_t = torch.randn(1, n, 3, generator=g).to(dev)
-    t = torch.tensor([500], device=dev)
-
-    def fwd():
-        with torch.no_grad(), autocast(precision):
-            return net(x_t, t, f_ref=net.encode(ref, normals))
-
-    def fwd_bwd():
-        net.zero_grad(set_to_none=True)
-        with autocast(precision):
-            eps = net(x_t, t, f_ref=net.encode(ref, normals))
-        eps.float().square().mean().backward()
-
-    return fwd_bwd if backward else fwd
 
 
 def minor_faults() -> int:

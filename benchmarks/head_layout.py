@@ -15,12 +15,10 @@ import argparse
 import os
 import sys
 
-import torch
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _common import median, print_header, randomize_, timed  # noqa: E402
+from _common import make_case, median, print_header, randomize_, timed  # noqa: E402
 from pdt.config import load_config  # noqa: E402
-from pdt.models.denoiser import Denoiser  # noqa: E402
+from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 
 
 def main() -> None:
@@ -34,27 +32,15 @@ def main() -> None:
     if a.quick:
         a.points, a.repeats = 512, 2
     print_header(f"head_layout: {a.preset} at N = {a.points}, heads {a.heads}, forward+backward, batch 1")
-    g = torch.Generator().manual_seed(0)
-    n = a.points
-    ref = torch.rand(1, n, 3, generator=g) - 0.5
-    nrm = torch.nn.functional.normalize(torch.randn(1, n, 3, generator=g), dim=-1)
-    x_t, t = torch.randn(1, n, 3, generator=g), torch.tensor([500])
     nets = {}
     for h in a.heads:
         cfg = load_config(a.preset, [f"model.heads={h}"]).model
         nets[h] = randomize_(Denoiser(cfg))
         width = cfg.width
-        print(f"  heads {h} x head dim {width // h}: {sum(p.numel() for p in nets[h].parameters()) / 1e6:.2f} M params")
+        print(f"  heads {h} x head dim {width // h}: {parameter_count(nets[h]) / 1e6:.2f} M params")
 
-    def case(net, bf16):
-        def step():
-            net.zero_grad(set_to_none=True)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                eps = net(x_t, t, f_ref=net.encode(ref, nrm))
-            eps.float().square().mean().backward()
-        return step
-
-    cases = {(h, bf16): case(nets[h], bf16) for h in a.heads for bf16 in (False, True)}
+    cases = {(h, bf16): make_case(nets[h], a.points, "bf16" if bf16 else "f32", True)
+             for h in a.heads for bf16 in (False, True)}
     for fn in cases.values():
         fn()  # warm-up
     times = {k: [] for k in cases}
