@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import sys
 import tempfile
 import time
 from contextlib import nullcontext
@@ -30,6 +31,7 @@ from pdt.data.procedural import procedural_shapes
 from pdt.diffusion.ddpm import Diffusion
 from pdt.diffusion.schedules import get_schedule
 from pdt.errors import PdtError
+from pdt.models import fused_attention
 from pdt.models.denoiser import Denoiser
 from pdt.models.regressor import Regressor
 
@@ -135,6 +137,16 @@ def build_diffusion(cfg: Config) -> Diffusion:
     return Diffusion(get_schedule(cfg.diffusion.schedule, cfg.diffusion.timesteps))
 
 
+def _prepare_fused_attention(report: bool) -> None:
+    """Build pdt's fused bfloat16 attention backward before the first step (once per machine)."""
+    start = time.perf_counter()
+    used = fused_attention.prepare()
+    took = time.perf_counter() - start
+    if report and used and took > 2:
+        print(f"built pdt's fused bfloat16 attention backward in {took:.0f} s (cached for later runs)",
+              file=sys.stderr)
+
+
 class Trainer:
     def __init__(self, cfg: Config, out_dir: str | Path, device: str = "cpu", resume: bool = False,
                  progress: bool = True, shapes: ShapeDataset | None = None):
@@ -151,6 +163,8 @@ class Trainer:
         self.diffusion = build_diffusion(cfg)
         self.shapes = shapes if shapes is not None else build_shapes(cfg, progress and self.rank == 0)
         self.step = 0
+        if cfg.train.precision == "bfloat16" and self.device.type == "cpu":
+            _prepare_fused_attention(progress and self.rank == 0)
         if resume:
             path = self.out_dir / CHECKPOINT_NAME
             if not path.exists():

@@ -3,15 +3,17 @@
 Reads in the order of the paper's Fig. 2: timestep embedding -> N DiT blocks (self-attention and
 FFN, each modulated by scale/shift/gate from the timestep) -> final adaLN layer -> linear head.
 Attention uses scaled_dot_product_attention, so no N x N matrix is held (flash / memory-efficient
-kernels where available).
+kernels where available); bfloat16 training on the CPU takes pdt's fused backward
+(fused_attention.py).
 """
 from __future__ import annotations
 
 import math
 
 import torch
-import torch.nn.functional as F
 from torch import nn
+
+from .fused_attention import attention
 
 
 def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
@@ -51,7 +53,7 @@ class Attention(nn.Module):
         # unbind (not qkv[0], qkv[1], qkv[2]): its backward is one stack into the fused qkv gradient,
         # not three zero-filled full-size buffers summed; q, k, v stay strided views of one matmul.
         q, k, v = (y.transpose(1, 2) for y in self.qkv(x).view(b, n, 3, self.heads, c // self.heads).unbind(2))
-        out = F.scaled_dot_product_attention(q, k, v)  # (B, H, N, C/H)
+        out = attention(q, k, v)  # (B, H, N, C/H)
         return self.proj(out.transpose(1, 2).reshape(b, n, c))
 
 

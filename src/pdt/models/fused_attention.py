@@ -1,0 +1,123 @@
+"""Self-attention for bfloat16 training on the CPU, with pdt's own fused backward kernel.
+
+torch's CPU flash-attention backward reaches only 0.14-0.29 of this CPU's bfloat16 matmul rate
+(`benchmarks/attention.py`), and at N = 8192 it is most of a `small` training step. pdt's kernel
+(`csrc/attention_backward.cpp`) computes the same gradients with AMX tiles through ATen's brgemm,
+in the FlashAttention-2 order, and no N x N matrix is held. The forward is torch's own flash kernel
+(`_scaled_dot_product_flash_attention_for_cpu`), which also returns the log-sum-exp the backward
+needs.
+
+The kernel is C++ built on first use with `torch.utils.cpp_extension` (ninja and the system C++
+compiler; about 40 s, cached under `TORCH_EXTENSIONS_DIR`, default `~/.cache/torch_extensions`).
+It serves only bfloat16 CPU attention that needs gradients; float32, inference and CUDA go to
+`F.scaled_dot_product_attention` as before. The environment variable `PDT_FUSED_ATTENTION`
+chooses:
+- `auto` (default): use the kernel where it builds and the CPU has AMX bfloat16; otherwise warn
+  once, saying why, and use torch's backward (same gradients, slower);
+- `on`: fail with that reason instead of falling back;
+- `off`: always torch's backward.
+"""
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+ENV = "PDT_FUSED_ATTENTION"
+SOURCE = Path(__file__).resolve().parent / "csrc" / "attention_backward.cpp"
+# Query and key/value block sizes of the kernel (benchmarks/attention.py --fused sweeps them).
+BLOCK_Q, BLOCK_K = 128, 256
+
+_state: dict = {"ext": None, "error": None, "warned": False}
+
+
+def mode() -> str:
+    value = os.environ.get(ENV, "auto").strip().lower() or "auto"
+    if value not in ("auto", "on", "off"):
+        raise ValueError(f"{ENV} must be auto, on or off, not {value!r}")
+    return value
+
+
+def load_extension(verbose: bool = False):
+    """Build (once) and return the kernel's module, or None with the reason kept in `unavailable_reason()`."""
+    if _state["ext"] is not None or _state["error"] is not None:
+        return _state["ext"]
+    try:
+        from torch.utils.cpp_extension import load
+        ext = load(name="pdt_attention_backward", sources=[str(SOURCE)], extra_cflags=["-O3"], verbose=verbose)
+        if not ext.available():
+            raise RuntimeError("this CPU has no AMX bfloat16 tiles (or torch's brgemm cannot pack for them)")
+        _state["ext"] = ext
+    except Exception as err:  # a missing compiler or ninja, a failed build, an older CPU
+        lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+        _state["error"] = f"{type(err).__name__}: {lines[0] if lines else 'no message'}"
+    return _state["ext"]
+
+
+def unavailable_reason() -> str | None:
+    return _state["error"]
+
+
+def prepare() -> bool:
+    """Build the kernel now (e.g. before a bfloat16 training run) rather than inside the first backward.
+
+    Returns whether it will be used; in `on` mode a failure raises."""
+    if mode() == "off":
+        return False
+    ok = load_extension() is not None
+    if not ok:
+        _fallback()
+    return ok
+
+
+def _fallback() -> None:
+    reason = unavailable_reason()
+    if mode() == "on":
+        raise RuntimeError(f"{ENV}=on but pdt's fused attention backward is unavailable: {reason}")
+    if not _state["warned"]:
+        _state["warned"] = True
+        warnings.warn(f"pdt's fused bfloat16 attention backward is unavailable ({reason}); "
+                      f"using torch's (same gradients, slower). Set {ENV}=off to silence this.", stacklevel=3)
+
+
+class _FusedAttention(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, q, k, v):
+        with torch.autocast("cpu", enabled=False):  # the inputs are bfloat16 already
+            out, lse = torch.ops.aten._scaled_dot_product_flash_attention_for_cpu(q, k, v)[:2]
+        ctx.save_for_backward(q, k, v, out, lse)
+        return out
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, dout):
+        q, k, v, out, lse = ctx.saved_tensors
+        dq, dk, dv = _state["ext"].attention_backward(
+            q.contiguous(), k.contiguous(), v.contiguous(), out.contiguous(), dout.contiguous(),
+            lse.contiguous(), 1.0 / math.sqrt(q.shape[-1]), BLOCK_Q, BLOCK_K)
+        return dq, dk, dv
+
+
+def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
+    """Whether `attention(q, k, v)` takes the fused backward (loading the kernel if needed)."""
+    if not (torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)):
+        return False
+    if q.device.type != "cpu" or not (q.dtype == k.dtype == v.dtype == torch.bfloat16) or q.dim() != 4:
+        return False
+    if q.shape[-1] % 2 or mode() == "off":
+        return False
+    if load_extension() is None:
+        _fallback()
+        return False
+    return True
+
+
+def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """softmax(q k^T / sqrt(d)) v for (B, H, N, d) tensors; same value as F.scaled_dot_product_attention."""
+    if uses_fused(q, k, v):
+        return _FusedAttention.apply(q, k, v)
+    return F.scaled_dot_product_attention(q, k, v)
