@@ -64,6 +64,11 @@ void pack_vnni(const BFloat16* src, int64_t rows, int64_t cols, int64_t ld_src, 
   }
 }
 
+struct Workspace {
+  std::vector<BFloat16> Qp, dOp, QT, dOT, KT, VT, Kp, KTv, VTv, Kv, Pv, dSv, dS;
+  std::vector<float> L, Dv, dQacc, S, dP, dKT, dVT;
+};
+
 struct Sizes {
   int64_t nq, nk, d, bq, bk, nq_pad, nk_pad;
 };
@@ -73,27 +78,48 @@ PDT_TARGET void head_backward(const BFloat16* q, const BFloat16* k, const BFloat
                               const BFloat16* dout, const float* lse, float scale, const Sizes& s,
                               BFloat16* dq, BFloat16* dk, BFloat16* dv) {
   const int64_t d = s.d, bq = s.bq, bk = s.bk, nqp = s.nq_pad, nkp = s.nk_pad;
-  // Padded copies. Padded query rows get lse = +inf (probability 0); padded key columns are
-  // zeroed in the elementwise loop.
-  std::vector<BFloat16> Qp(nqp * d, BFloat16(0.f)), dOp(nqp * d, BFloat16(0.f));
-  std::vector<BFloat16> QT(d * nqp, BFloat16(0.f)), dOT(d * nqp, BFloat16(0.f));
-  std::vector<BFloat16> KTv(d * nkp), VTv(d * nkp), Kv(nkp * d);
-  std::vector<float> L(nqp, std::numeric_limits<float>::infinity()), Dv(nqp, 0.f);
-  std::vector<float> dQacc(nqp * d, 0.f);
-  {
-    std::vector<BFloat16> KT(d * nkp, BFloat16(0.f)), VT(d * nkp, BFloat16(0.f)), Kp(nkp * d, BFloat16(0.f));
-    for (int64_t r = 0; r < s.nk; ++r)
-      for (int64_t e = 0; e < d; ++e) {
-        KT[e * nkp + r] = k[r * d + e];
-        VT[e * nkp + r] = v[r * d + e];
-        Kp[r * d + e] = k[r * d + e];
-      }
-    for (int64_t j0 = 0; j0 < nkp; j0 += bk) {
-      pack_vnni(KT.data() + j0, d, bk, nkp, KTv.data() + j0 * d);
-      pack_vnni(VT.data() + j0, d, bk, nkp, VTv.data() + j0 * d);
+  // Padded copies, in per-thread buffers reused across calls (fresh allocations of this size are
+  // mapped and zeroed page by page on every call). Padded query rows get lse = +inf
+  // (probability 0); padded key columns are zeroed in the elementwise loop.
+  thread_local Workspace w;
+  const BFloat16 zero(0.f);
+  w.Qp.assign(nqp * d, zero);
+  w.dOp.assign(nqp * d, zero);
+  w.QT.assign(d * nqp, zero);
+  w.dOT.assign(d * nqp, zero);
+  w.KT.assign(d * nkp, zero);
+  w.VT.assign(d * nkp, zero);
+  w.Kp.assign(nkp * d, zero);
+  w.KTv.resize(d * nkp);
+  w.VTv.resize(d * nkp);
+  w.Kv.resize(nkp * d);
+  w.L.assign(nqp, std::numeric_limits<float>::infinity());
+  w.Dv.assign(nqp, 0.f);
+  w.dQacc.assign(nqp * d, 0.f);
+  w.S.resize(bq * bk);
+  w.dP.resize(bq * bk);
+  w.dKT.resize(d * bk);
+  w.dVT.resize(d * bk);
+  w.Pv.resize(bq * bk);
+  w.dSv.resize(bq * bk);
+  w.dS.resize(bq * bk);
+  BFloat16 *Qp = w.Qp.data(), *dOp = w.dOp.data(), *QT = w.QT.data(), *dOT = w.dOT.data();
+  BFloat16 *KT = w.KT.data(), *VT = w.VT.data(), *Kp = w.Kp.data();
+  BFloat16 *KTv = w.KTv.data(), *VTv = w.VTv.data(), *Kv = w.Kv.data();
+  BFloat16 *Pv = w.Pv.data(), *dSv = w.dSv.data(), *dS = w.dS.data();
+  float *L = w.L.data(), *Dv = w.Dv.data(), *dQacc = w.dQacc.data();
+  float *S = w.S.data(), *dP = w.dP.data(), *dKT = w.dKT.data(), *dVT = w.dVT.data();
+  for (int64_t r = 0; r < s.nk; ++r)
+    for (int64_t e = 0; e < d; ++e) {
+      KT[e * nkp + r] = k[r * d + e];
+      VT[e * nkp + r] = v[r * d + e];
+      Kp[r * d + e] = k[r * d + e];
     }
-    pack_vnni(Kp.data(), nkp, d, d, Kv.data());
+  for (int64_t j0 = 0; j0 < nkp; j0 += bk) {
+    pack_vnni(KT + j0, d, bk, nkp, KTv + j0 * d);
+    pack_vnni(VT + j0, d, bk, nkp, VTv + j0 * d);
   }
+  pack_vnni(Kp, nkp, d, d, Kv);
   for (int64_t r = 0; r < s.nq; ++r) {
     float acc = 0.f;
     for (int64_t e = 0; e < d; ++e) {
@@ -109,20 +135,18 @@ PDT_TARGET void head_backward(const BFloat16* q, const BFloat16* k, const BFloat
     L[r] = lse[r];
   }
 
-  std::vector<float> S(bq * bk), dP(bq * bk), dKT(d * bk), dVT(d * bk);
-  std::vector<BFloat16> Pv(bq * bk), dSv(bq * bk), dS(bq * bk);
   const __m512 vscale = _mm512_set1_ps(scale);
   for (int64_t j0 = 0; j0 < nkp; j0 += bk) {
     const int64_t kvalid = std::min(bk, s.nk - j0);  // columns past it are padding
     for (int64_t i0 = 0; i0 < nqp; i0 += bq) {
-      cpublas::brgemm(bq, bk, d, d, bk, bk, false, Qp.data() + i0 * d, KTv.data() + j0 * d, S.data());
-      cpublas::brgemm(bq, bk, d, d, bk, bk, false, dOp.data() + i0 * d, VTv.data() + j0 * d, dP.data());
+      cpublas::brgemm(bq, bk, d, d, bk, bk, false, Qp + i0 * d, KTv + j0 * d, S);
+      cpublas::brgemm(bq, bk, d, d, bk, bk, false, dOp + i0 * d, VTv + j0 * d, dP);
       for (int64_t r = 0; r < bq; r += 2) {
         const __m512 l0 = _mm512_set1_ps(L[i0 + r]), l1 = _mm512_set1_ps(L[i0 + r + 1]);
         const __m512 D0 = _mm512_set1_ps(Dv[i0 + r]), D1 = _mm512_set1_ps(Dv[i0 + r + 1]);
-        const float* s0 = S.data() + r * bk;
+        const float* s0 = S + r * bk;
         const float* s1 = s0 + bk;
-        const float* g0 = dP.data() + r * bk;
+        const float* g0 = dP + r * bk;
         const float* g1 = g0 + bk;
         for (int64_t c = 0; c < bk; c += 16) {
           const __mmask16 m = c + 16 <= kvalid ? __mmask16(0xFFFF)
@@ -132,16 +156,16 @@ PDT_TARGET void head_backward(const BFloat16* q, const BFloat16* k, const BFloat
           const __m512 ds0 = _mm512_mul_ps(p0, _mm512_sub_ps(_mm512_loadu_ps(g0 + c), D0));
           const __m512 ds1 = _mm512_mul_ps(p1, _mm512_sub_ps(_mm512_loadu_ps(g1 + c), D1));
           const __m256i bds0 = to_bf16(ds0), bds1 = to_bf16(ds1);
-          store_pair(to_bf16(p0), to_bf16(p1), Pv.data() + r * bk + 2 * c);
-          store_pair(bds0, bds1, dSv.data() + r * bk + 2 * c);
-          _mm256_storeu_si256(reinterpret_cast<__m256i*>(dS.data() + r * bk + c), bds0);
-          _mm256_storeu_si256(reinterpret_cast<__m256i*>(dS.data() + (r + 1) * bk + c), bds1);
+          store_pair(to_bf16(p0), to_bf16(p1), Pv + r * bk + 2 * c);
+          store_pair(bds0, bds1, dSv + r * bk + 2 * c);
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(dS + r * bk + c), bds0);
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(dS + (r + 1) * bk + c), bds1);
         }
       }
       const bool add = i0 > 0;
-      cpublas::brgemm(d, bk, bq, bq, bk, bk, add, dOT.data() + i0 * d, Pv.data(), dVT.data());
-      cpublas::brgemm(d, bk, bq, bq, bk, bk, add, QT.data() + i0 * d, dSv.data(), dKT.data());
-      cpublas::brgemm(bq, d, bk, bk, d, d, true, dS.data(), Kv.data() + j0 * d, dQacc.data() + i0 * d);
+      cpublas::brgemm(d, bk, bq, bq, bk, bk, add, dOT + i0 * d, Pv, dVT);
+      cpublas::brgemm(d, bk, bq, bq, bk, bk, add, QT + i0 * d, dSv, dKT);
+      cpublas::brgemm(bq, d, bk, bk, d, d, true, dS, Kv + j0 * d, dQacc + i0 * d);
     }
     for (int64_t c = 0; c < kvalid; ++c)
       for (int64_t e = 0; e < d; ++e) {
