@@ -48,7 +48,8 @@ def load_extension(verbose: bool = False):
         return _state["ext"]
     try:
         from torch.utils.cpp_extension import load
-        ext = load(name="pdt_attention_backward", sources=[str(SOURCE)], extra_cflags=["-O3"], verbose=verbose)
+        ext = load(name="pdt_attention_backward", sources=[str(SOURCE)], extra_cflags=["-O3", "-fopenmp"],
+                   extra_ldflags=["-fopenmp"], verbose=verbose)
         if not ext.available():
             raise RuntimeError("this CPU has no AMX bfloat16 tiles (or torch's brgemm cannot pack for them)")
         _state["ext"] = ext
