@@ -92,6 +92,27 @@ def test_attention_layer_under_autocast_matches_torch_backward(kernel, monkeypat
         assert float((a - b).norm() / b.norm()) < 2e-2
 
 
+@needs_kernel
+def test_strided_inputs_and_outputs(kernel):
+    """q, k, v as the model makes them (views of one (B, N, 3, H, D) projection), any stride of dout."""
+    torch.manual_seed(3)
+    b, n, h, d = 2, 200, 3, 32
+    qkv = torch.randn(b, n, 3, h, d).bfloat16()
+    q, k, v = (y.transpose(1, 2) for y in qkv.unbind(2))
+    assert not q.is_contiguous()
+    out_s, lse = torch.ops.aten._scaled_dot_product_flash_attention_for_cpu(q, k, v)[:2]
+    lse = lse.contiguous()
+    qc, kc, vc = (x.contiguous() for x in (q, k, v))
+    out_c = out_s.contiguous()
+    assert not out_s.is_contiguous()
+    g = torch.randn(b, n, h, d).bfloat16().transpose(1, 2)  # strided like the gradient of merged heads
+    grads_s = kernel.attention_backward(q, k, v, out_s, g, lse, d ** -0.5, fa.BLOCK_Q, fa.BLOCK_K)
+    grads_c = kernel.attention_backward(qc, kc, vc, out_c, g.contiguous(), lse, d ** -0.5,
+                                        fa.BLOCK_Q, fa.BLOCK_K)
+    for a, c, x in zip(grads_s, grads_c, (q, k, v)):
+        assert a.shape == x.shape and torch.equal(a, c)
+
+
 def test_float32_and_inference_keep_torch_attention(monkeypatch):
     monkeypatch.setenv(fa.ENV, "on")
     q = torch.randn(1, 2, 64, 32, requires_grad=True)
@@ -103,6 +124,11 @@ def test_float32_and_inference_keep_torch_attention(monkeypatch):
         assert not fa.uses_fused(qg, qg, qg)
     out = fa.attention(q, q, q)
     assert torch.equal(out, F.scaled_dot_product_attention(q, q, q))
+    if _cpu_has_amx_bf16():
+        qg = qb.clone().requires_grad_()
+        assert fa.uses_fused(qg, qg, qg)
+        monkeypatch.setenv(fa.ENV, "off")
+        assert not fa.uses_fused(qg, qg, qg)
 
 
 def test_unavailable_kernel_warns_once_or_fails_when_required(monkeypatch):

@@ -2,20 +2,20 @@
 
 torch's CPU flash-attention backward reaches only 0.14-0.29 of this CPU's bfloat16 matmul rate
 (`benchmarks/attention.py`), and at N = 8192 it is most of a `small` training step. pdt's kernel
-(`csrc/attention_backward.cpp`) computes the same gradients with AMX tiles through ATen's brgemm,
-in the FlashAttention-2 order, and no N x N matrix is held. The forward is torch's own flash kernel
-(`_scaled_dot_product_flash_attention_for_cpu`), which also returns the log-sum-exp the backward
-needs.
+(`csrc/attention.cpp`) computes the same gradients on AMX tiles through ATen's brgemm, in the
+FlashAttention-2 order, and no N x N matrix is held. The forward stays torch's flash kernel
+(`_scaled_dot_product_flash_attention_for_cpu`): it is good (a brgemm forward written like the
+backward measured 15-30% slower), and it returns the log-sum-exp the backward needs.
 
-The kernel is C++ built on first use with `torch.utils.cpp_extension` (ninja and the system C++
-compiler; about 40 s, cached under `TORCH_EXTENSIONS_DIR`, default `~/.cache/torch_extensions`).
-It serves only bfloat16 CPU attention that needs gradients; float32, inference and CUDA go to
-`F.scaled_dot_product_attention` as before. The environment variable `PDT_FUSED_ATTENTION`
-chooses:
+The kernel is C++ built on first use with `torch.utils.cpp_extension` (ninja, the system C++
+compiler and OpenMP; about 30 s, cached under `TORCH_EXTENSIONS_DIR`, default
+`~/.cache/torch_extensions`). It serves bfloat16 CPU attention that needs gradients (training,
+exact SGA under autocast); float32, inference and CUDA go to `F.scaled_dot_product_attention` as
+before. The environment variable `PDT_FUSED_ATTENTION` chooses:
 - `auto` (default): use the kernel where it builds and the CPU has AMX bfloat16; otherwise warn
   once, saying why, and use torch's backward (same gradients, slower);
 - `on`: fail with that reason instead of falling back;
-- `off`: always torch's backward.
+- `off`: always torch's attention.
 """
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ import torch
 import torch.nn.functional as F
 
 ENV = "PDT_FUSED_ATTENTION"
-SOURCE = Path(__file__).resolve().parent / "csrc" / "attention_backward.cpp"
-# Query and key/value block sizes of the kernel (benchmarks/attention.py --fused sweeps them).
+SOURCE = Path(__file__).resolve().parent / "csrc" / "attention.cpp"
+# Query and key/value block sizes of the kernel (chosen by sweeping 32-256 x 64-512 at N = 512-8192).
 BLOCK_Q, BLOCK_K = 128, 256
 
 _state: dict = {"ext": None, "error": None, "warned": False}
@@ -48,7 +48,9 @@ def load_extension(verbose: bool = False):
         return _state["ext"]
     try:
         from torch.utils.cpp_extension import load
-        ext = load(name="pdt_attention_backward", sources=[str(SOURCE)], extra_cflags=["-O3", "-fopenmp"],
+        # OpenMP: ATen's parallel_for is inline and runs serially without it. The module links the
+        # libgomp torch already loaded (same soname), so there is one OpenMP runtime.
+        ext = load(name="pdt_fused_attention", sources=[str(SOURCE)], extra_cflags=["-O3", "-fopenmp"],
                    extra_ldflags=["-fopenmp"], verbose=verbose)
         if not ext.available():
             raise RuntimeError("this CPU has no AMX bfloat16 tiles (or torch's brgemm cannot pack for them)")
@@ -64,9 +66,9 @@ def unavailable_reason() -> str | None:
 
 
 def prepare() -> bool:
-    """Build the kernel now (e.g. before a bfloat16 training run) rather than inside the first backward.
+    """Build the kernel now (e.g. before a bfloat16 training run) rather than inside the first step.
 
-    Returns whether it will be used; in `on` mode a failure raises."""
+    Returns whether they will be used; in `on` mode a failure raises."""
     if mode() == "off":
         return False
     ok = load_extension() is not None
@@ -85,31 +87,34 @@ def _fallback() -> None:
                       f"using torch's (same gradients, slower). Set {ENV}=off to silence this.", stacklevel=3)
 
 
+def _unit_stride(t: torch.Tensor) -> torch.Tensor:
+    return t if t.stride(-1) == 1 else t.contiguous()
+
+
 class _FusedAttention(torch.autograd.Function):
     @staticmethod
     def forward(ctx, q, k, v):
         with torch.autocast("cpu", enabled=False):  # the inputs are bfloat16 already
             out, lse = torch.ops.aten._scaled_dot_product_flash_attention_for_cpu(q, k, v)[:2]
-        ctx.save_for_backward(q, k, v, out, lse)
+        ctx.save_for_backward(q, k, v, out, lse.contiguous())
         return out
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, dout):
         q, k, v, out, lse = ctx.saved_tensors
-        dq, dk, dv = _state["ext"].attention_backward(
-            q.contiguous(), k.contiguous(), v.contiguous(), out.contiguous(), dout.contiguous(),
-            lse.contiguous(), 1.0 / math.sqrt(q.shape[-1]), BLOCK_Q, BLOCK_K)
+        dq, dk, dv = _state["ext"].attention_backward(q, k, v, out, _unit_stride(dout), lse,
+                                                      1.0 / math.sqrt(q.shape[-1]), BLOCK_Q, BLOCK_K)
         return dq, dk, dv
 
 
 def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
-    """Whether `attention(q, k, v)` takes the fused backward (loading the kernel if needed)."""
+    """Whether `attention(q, k, v)` takes pdt's backward (loading it if needed)."""
     if not (torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)):
         return False
-    if q.device.type != "cpu" or not (q.dtype == k.dtype == v.dtype == torch.bfloat16) or q.dim() != 4:
+    if q.device.type != "cpu" or not (q.dtype == k.dtype == v.dtype == torch.bfloat16):
         return False
-    if q.shape[-1] % 2 or mode() == "off":
+    if q.dim() != 4 or q.shape[-1] % 2 or k.shape[-2] == 0 or mode() == "off":
         return False
     if load_extension() is None:
         _fallback()
@@ -118,7 +123,7 @@ def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
 
 
 def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """softmax(q k^T / sqrt(d)) v for (B, H, N, d) tensors; same value as F.scaled_dot_product_attention."""
-    if uses_fused(q, k, v):
-        return _FusedAttention.apply(q, k, v)
-    return F.scaled_dot_product_attention(q, k, v)
+    """softmax(q k^T / sqrt(d)) v for (B, H, N, d) tensors; the value of F.scaled_dot_product_attention."""
+    if not uses_fused(q, k, v):
+        return F.scaled_dot_product_attention(q, k, v)
+    return _FusedAttention.apply(_unit_stride(q), _unit_stride(k), _unit_stride(v))

@@ -1,18 +1,23 @@
 // Fused bfloat16 attention backward for the CPU, on AMX tiles through ATen's brgemm.
 //
 // torch's CPU flash-attention backward reaches only 0.14-0.29 of this machine's bfloat16 matmul
-// rate (benchmarks/attention.py). This kernel computes the same gradients in the FlashAttention-2
-// order: for every key/value block j and query block i it recomputes the probabilities from the
-// forward's log-sum-exp, and accumulates dK_j, dV_j in small float32 tiles and dQ in a float32
-// buffer. The five products per block pair run on brgemm; their B operands are stored in the
-// VNNI layout AMX wants (pairs of K rows interleaved), written directly by the elementwise loop.
+// rate (benchmarks/attention.py); its forward is good and stays (it also returns the log-sum-exp).
+// This kernel computes the gradients of softmax(scale q k^T) v in the FlashAttention-2 order, no
+// N x N matrix held: for every key/value block j and query block i, the probabilities are
+// recomputed from the forward's log-sum-exp, dK_j and dV_j accumulate in small float32 tiles and
+// dQ in a float32 buffer. The five products per block pair run on brgemm. Their B operands are
+// stored in the VNNI layout AMX wants (pairs of K rows interleaved), written directly by the
+// elementwise loop (AVX-512).
 //
-// Inputs: q, k, v, out, dout as contiguous (B, H, N, D) bfloat16; lse (B, H, Nq) float32.
+// Tensors are (B, H, N, D) bfloat16 with unit stride in D and any other strides (the model's q, k,
+// v are views of one fused projection); the gradients are (B, H, N, D) views of (B, N, H, D)
+// memory, the layout the fused projection's gradient is stacked into. lse is (B, H, N) float32.
 #include <torch/extension.h>
 #include <ATen/Parallel.h>
 #include <ATen/native/CPUBlas.h>
 #include <immintrin.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -73,10 +78,39 @@ struct Sizes {
   int64_t nq, nk, d, bq, bk, nq_pad, nk_pad;
 };
 
+// One head of a (B, H, N, D) tensor: its first row and the stride between rows.
+template <typename T>
+struct Rows {
+  T* p;
+  int64_t ld;
+  T* row(int64_t r) const { return p + r * ld; }
+};
+
+template <typename T>
+Rows<T> head_rows(const torch::Tensor& t, int64_t bh) {
+  const int64_t b = bh / t.size(1), h = bh % t.size(1);
+  return {static_cast<T*>(t.data_ptr()) + b * t.stride(0) + h * t.stride(1), t.stride(2)};
+}
+
+// Padded row-major copy of one head (n x d rows into nPad x d).
+inline void copy_rows(Rows<const BFloat16> src, int64_t n, int64_t d, BFloat16* dst) {
+  for (int64_t r = 0; r < n; ++r) std::copy(src.row(r), src.row(r) + d, dst + r * d);
+}
+
+// K^T (or V^T) in VNNI layout, one (d/2, bk, 2) panel per key block: the B operand of q k^T.
+inline void pack_transposed_blocks(Rows<const BFloat16> src, int64_t n, int64_t d, int64_t nkp, int64_t bk,
+                                   BFloat16* tmp /* d x nkp, zero-filled */, BFloat16* dst) {
+  for (int64_t r = 0; r < n; ++r) {
+    const BFloat16* row = src.row(r);
+    for (int64_t e = 0; e < d; ++e) tmp[e * nkp + r] = row[e];
+  }
+  for (int64_t j0 = 0; j0 < nkp; j0 += bk) pack_vnni(tmp + j0, d, bk, nkp, dst + j0 * d);
+}
+
 // One (batch, head): gradients of softmax(scale * q k^T) v.
-PDT_TARGET void head_backward(const BFloat16* q, const BFloat16* k, const BFloat16* v, const BFloat16* o,
-                              const BFloat16* dout, const float* lse, float scale, const Sizes& s,
-                              BFloat16* dq, BFloat16* dk, BFloat16* dv) {
+PDT_TARGET void head_backward(Rows<const BFloat16> q, Rows<const BFloat16> k, Rows<const BFloat16> v,
+                              Rows<const BFloat16> o, Rows<const BFloat16> dout, const float* lse, float scale,
+                              const Sizes& s, Rows<BFloat16> dq, Rows<BFloat16> dk, Rows<BFloat16> dv) {
   const int64_t d = s.d, bq = s.bq, bk = s.bk, nqp = s.nq_pad, nkp = s.nk_pad;
   // Padded copies, in per-thread buffers reused across calls (fresh allocations of this size are
   // mapped and zeroed page by page on every call). Padded query rows get lse = +inf
@@ -104,32 +138,24 @@ PDT_TARGET void head_backward(const BFloat16* q, const BFloat16* k, const BFloat
   w.dSv.resize(bq * bk);
   w.dS.resize(bq * bk);
   BFloat16 *Qp = w.Qp.data(), *dOp = w.dOp.data(), *QT = w.QT.data(), *dOT = w.dOT.data();
-  BFloat16 *KT = w.KT.data(), *VT = w.VT.data(), *Kp = w.Kp.data();
-  BFloat16 *KTv = w.KTv.data(), *VTv = w.VTv.data(), *Kv = w.Kv.data();
+  BFloat16 *Kp = w.Kp.data(), *KTv = w.KTv.data(), *VTv = w.VTv.data(), *Kv = w.Kv.data();
   BFloat16 *Pv = w.Pv.data(), *dSv = w.dSv.data(), *dS = w.dS.data();
   float *L = w.L.data(), *Dv = w.Dv.data(), *dQacc = w.dQacc.data();
   float *S = w.S.data(), *dP = w.dP.data(), *dKT = w.dKT.data(), *dVT = w.dVT.data();
-  for (int64_t r = 0; r < s.nk; ++r)
-    for (int64_t e = 0; e < d; ++e) {
-      KT[e * nkp + r] = k[r * d + e];
-      VT[e * nkp + r] = v[r * d + e];
-      Kp[r * d + e] = k[r * d + e];
-    }
-  for (int64_t j0 = 0; j0 < nkp; j0 += bk) {
-    pack_vnni(KT + j0, d, bk, nkp, KTv + j0 * d);
-    pack_vnni(VT + j0, d, bk, nkp, VTv + j0 * d);
-  }
+  pack_transposed_blocks(k, s.nk, d, nkp, bk, w.KT.data(), KTv);
+  pack_transposed_blocks(v, s.nk, d, nkp, bk, w.VT.data(), VTv);
+  copy_rows(k, s.nk, d, Kp);
   pack_vnni(Kp, nkp, d, d, Kv);
   for (int64_t r = 0; r < s.nq; ++r) {
+    const BFloat16 *qr = q.row(r), *gr = dout.row(r), *orow = o.row(r);
+    const int64_t blk = r / bq * bq, rr = r - blk;
     float acc = 0.f;
     for (int64_t e = 0; e < d; ++e) {
-      const BFloat16 qe = q[r * d + e], ge = dout[r * d + e];
-      Qp[r * d + e] = qe;
-      dOp[r * d + e] = ge;
-      const int64_t blk = r / bq * bq, rr = r - blk;
-      QT[blk * d + e * bq + rr] = qe;
-      dOT[blk * d + e * bq + rr] = ge;
-      acc += float(ge) * float(o[r * d + e]);
+      Qp[r * d + e] = qr[e];
+      dOp[r * d + e] = gr[e];
+      QT[blk * d + e * bq + rr] = qr[e];
+      dOT[blk * d + e * bq + rr] = gr[e];
+      acc += float(gr[e]) * float(orow[e]);
     }
     Dv[r] = acc;
     L[r] = lse[r];
@@ -169,12 +195,12 @@ PDT_TARGET void head_backward(const BFloat16* q, const BFloat16* k, const BFloat
     }
     for (int64_t c = 0; c < kvalid; ++c)
       for (int64_t e = 0; e < d; ++e) {
-        dk[(j0 + c) * d + e] = BFloat16(scale * dKT[e * bk + c]);
-        dv[(j0 + c) * d + e] = BFloat16(dVT[e * bk + c]);
+        dk.row(j0 + c)[e] = BFloat16(scale * dKT[e * bk + c]);
+        dv.row(j0 + c)[e] = BFloat16(dVT[e * bk + c]);
       }
   }
   for (int64_t r = 0; r < s.nq; ++r)
-    for (int64_t e = 0; e < d; ++e) dq[r * d + e] = BFloat16(scale * dQacc[r * d + e]);
+    for (int64_t e = 0; e < d; ++e) dq.row(r)[e] = BFloat16(scale * dQacc[r * d + e]);
   cpublas::brgemm_release();
 }
 
@@ -184,40 +210,50 @@ bool available() {
   return cpublas::could_pack(at::kBFloat16) && __builtin_cpu_supports("avx512bf16");
 }
 
+namespace {
+
+void check_inputs(std::initializer_list<torch::Tensor> ts, int64_t block_q, int64_t block_k) {
+  TORCH_CHECK(available(), "pdt's fused attention needs AMX bfloat16 (could_pack) on this CPU");
+  for (const auto& t : ts) {
+    TORCH_CHECK(t.dim() == 4 && t.scalar_type() == at::kBFloat16 && t.stride(3) == 1 && t.device().is_cpu(),
+                "pdt's fused attention: inputs must be (B, H, N, D) bfloat16 CPU tensors with unit stride in D");
+  }
+  TORCH_CHECK(block_q % 2 == 0 && block_k % 16 == 0 && block_q > 0 && block_k > 0, "bad block sizes");
+}
+
+// (B, H, N, D) view of fresh (B, N, H, D) memory.
+torch::Tensor heads_view(int64_t B, int64_t H, int64_t N, int64_t D, const torch::Tensor& like) {
+  return torch::empty({B, N, H, D}, like.options()).transpose(1, 2);
+}
+
+Sizes sizes(int64_t nq, int64_t nk, int64_t d, int64_t bq, int64_t bk) {
+  TORCH_CHECK(d % 2 == 0, "head dimension must be even");
+  return {nq, nk, d, bq, bk, (nq + bq - 1) / bq * bq, (nk + bk - 1) / bk * bk};
+}
+
+}  // namespace
+
 std::vector<torch::Tensor> attention_backward(torch::Tensor q, torch::Tensor k, torch::Tensor v, torch::Tensor out,
                                               torch::Tensor dout, torch::Tensor lse, double scale,
                                               int64_t block_q, int64_t block_k) {
-  TORCH_CHECK(available(), "fused attention backward needs AMX bfloat16 (could_pack) on this CPU");
-  for (const auto& t : {q, k, v, out, dout}) {
-    TORCH_CHECK(t.dim() == 4 && t.scalar_type() == at::kBFloat16 && t.is_contiguous() && t.device().is_cpu(),
-                "fused attention backward: inputs must be contiguous (B, H, N, D) bfloat16 CPU tensors");
-  }
+  check_inputs({q, k, v, out, dout}, block_q, block_k);
   TORCH_CHECK(lse.scalar_type() == at::kFloat && lse.is_contiguous(), "lse must be contiguous float32");
-  TORCH_CHECK(block_q % 2 == 0 && block_k % 16 == 0 && block_q > 0 && block_k > 0, "bad block sizes");
   const int64_t B = q.size(0), H = q.size(1), nq = q.size(2), d = q.size(3), nk = k.size(2);
-  TORCH_CHECK(d % 2 == 0, "head dimension must be even");
-  Sizes s{nq, nk, d, block_q, block_k, (nq + block_q - 1) / block_q * block_q, (nk + block_k - 1) / block_k * block_k};
-  auto dq = torch::empty_like(q), dk = torch::empty_like(k), dv = torch::empty_like(v);
-  const auto* qp = q.data_ptr<BFloat16>();
-  const auto* kp = k.data_ptr<BFloat16>();
-  const auto* vp = v.data_ptr<BFloat16>();
-  const auto* op = out.data_ptr<BFloat16>();
-  const auto* gp = dout.data_ptr<BFloat16>();
-  const auto* lp = lse.data_ptr<float>();
-  auto* dqp = dq.data_ptr<BFloat16>();
-  auto* dkp = dk.data_ptr<BFloat16>();
-  auto* dvp = dv.data_ptr<BFloat16>();
+  const Sizes s = sizes(nq, nk, d, block_q, block_k);
+  auto dq = heads_view(B, H, nq, d, q), dk = heads_view(B, H, nk, d, k), dv = heads_view(B, H, nk, d, v);
+  const float* lp = lse.data_ptr<float>();
   at::parallel_for(0, B * H, 1, [&](int64_t begin, int64_t end) {
     for (int64_t bh = begin; bh < end; ++bh) {
-      head_backward(qp + bh * nq * d, kp + bh * nk * d, vp + bh * nk * d, op + bh * nq * d, gp + bh * nq * d,
-                    lp + bh * nq, static_cast<float>(scale), s, dqp + bh * nq * d, dkp + bh * nk * d,
-                    dvp + bh * nk * d);
+      head_backward(head_rows<const BFloat16>(q, bh), head_rows<const BFloat16>(k, bh),
+                    head_rows<const BFloat16>(v, bh), head_rows<const BFloat16>(out, bh),
+                    head_rows<const BFloat16>(dout, bh), lp + bh * nq, static_cast<float>(scale), s,
+                    head_rows<BFloat16>(dq, bh), head_rows<BFloat16>(dk, bh), head_rows<BFloat16>(dv, bh));
     }
   });
   return {dq, dk, dv};
 }
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-  m.def("available", &available, "whether this CPU runs the fused kernel (AMX bfloat16)");
-  m.def("attention_backward", &attention_backward, "fused bfloat16 attention backward");
+  m.def("available", &available, "whether this CPU runs the fused kernels (AMX bfloat16)");
+  m.def("attention_backward", &attention_backward, "fused bfloat16 attention backward: (dq, dk, dv)");
 }
