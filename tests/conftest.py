@@ -23,6 +23,14 @@ def trained_tiny_precond(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def trained_tiny_bf16(tmp_path_factory):
+    """The same as trained_tiny in bfloat16 autocast (pdt's fused attention backward where it runs)."""
+    cfg = load_config("tiny", ["train.max_minutes=2", "train.precision=bfloat16"])
+    path = api.train(cfg, tmp_path_factory.mktemp("tiny-bf16"), progress=False)
+    return path, api.load(path), procedural_shapes(cfg.data.num_shapes, cfg.data.seed)
+
+
+@pytest.fixture(scope="session")
 def trained_joints(tmp_path_factory):
     """(checkpoint path, loaded model, its training characters as (Shape, Rig)): the tiny-joints
     preset on three fixed procedural characters, <= 2.5 minutes of training."""

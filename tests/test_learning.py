@@ -66,3 +66,21 @@ def test_ref_precond_recovers_training_shape_vertices(trained_tiny_precond, inde
     untrained = api.PDTModel(model.config, build_model(model.config).eval(), model.diffusion, 0, model.device)
     _, rec0 = recovery(untrained, shape, "none", index)
     assert min(rec0["recall"], rec0["precision"]) < 0.9, rec0
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_bfloat16_training_recovers_training_shape_vertices(trained_tiny_bf16, index):
+    """bfloat16 autocast training, through pdt's fused attention backward on CPUs with AMX, meets
+    the same bar (without SGA) in the same time."""
+    from pathlib import Path
+
+    from pdt.models import fused_attention
+
+    _, model, shapes = trained_tiny_bf16
+    assert model.config.train.precision == "bfloat16"
+    if "amx_bf16" in Path("/proc/cpuinfo").read_text():
+        assert fused_attention.load_extension() is not None, fused_attention.unavailable_reason()
+    shape = shapes[index]
+    res, rec = recovery(model, shape, "none", index)
+    print(f"shape {index}: {len(shape.targets)} vertices, {len(res.structure)} keypoints, {rec}, step {model.step}")
+    assert rec["recall"] >= 0.9 and rec["precision"] >= 0.9, rec
