@@ -68,7 +68,7 @@ def unavailable_reason() -> str | None:
 def prepare() -> bool:
     """Build the kernel now (e.g. before a bfloat16 training run) rather than inside the first step.
 
-    Returns whether they will be used; in `on` mode a failure raises."""
+    Returns whether it will be used; in `on` mode a failure raises."""
     if mode() == "off":
         return False
     ok = load_extension() is not None
