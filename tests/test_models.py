@@ -40,6 +40,25 @@ def test_shapes_and_zero_init():
     assert torch.equal(model(x_t, t, ref=ref, normals=normals), eps)
 
 
+def test_residual_stream_is_row_major():
+    """The encoder's features and every block's tokens are contiguous (B, N, C): a transposed layout
+    would make each residual add and layer norm a strided copy (it once cost 5% of a step)."""
+    model = _randomise(Denoiser(CFG))
+    ref, normals, x_t, t = _inputs()
+    f_ref = model.encode(ref, normals)
+    assert f_ref.is_contiguous()
+    seen = []
+    hooks = [b.register_forward_hook(lambda m, i, o: seen.append((i[0].is_contiguous(), o.is_contiguous())))
+             for b in model.blocks]
+    f_bcn = f_ref.transpose(1, 2).contiguous().transpose(1, 2)  # same values, (B, C, N) memory
+    assert not f_bcn.is_contiguous()
+    eps = model(x_t, t, f_ref=f_bcn)
+    for h in hooks:
+        h.remove()
+    assert seen == [(True, True)] * len(model.blocks)
+    assert torch.allclose(eps, model(x_t, t, f_ref=f_ref), atol=1e-6)
+
+
 def test_any_number_of_points():
     model = _randomise(Denoiser(CFG))
     for n in (1, 7, 300):

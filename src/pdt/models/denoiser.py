@@ -94,7 +94,9 @@ class Denoiser(nn.Module):
         """
         if f_ref is None:
             f_ref = self.encode(ref, normals)
-        tokens = f_ref + self.pos_embed(x_t)  # F_in = F_ref + F_pos, (B, N, C)
+        # F_in = F_ref + F_pos, (B, N, C). Row-major whatever layout f_ref comes in (free when it is):
+        # every elementwise op of the residual stream follows this tensor's layout (see PVCNN.forward).
+        tokens = (f_ref + self.pos_embed(x_t)).contiguous()
         c = self.t_embed(t)  # (B, C)
         for block in self.blocks:
             tokens = block(tokens, c)

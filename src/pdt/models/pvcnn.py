@@ -92,7 +92,10 @@ class PVCNN(nn.Module):
         for block in self.blocks:
             x = block(x, ref)
             outs.append(x)
-        return self.head(torch.cat(outs, dim=1)).transpose(1, 2)  # (B, N, C_out)
+        # Row-major (B, N, C_out): a transposed view here would make every elementwise op of the DiT's
+        # residual stream (the tokens, then x + gate * f(x) in each block) inherit the (B, C, N) layout,
+        # and each residual add and layer norm would then run as a strided copy, 10x slower.
+        return self.head(torch.cat(outs, dim=1)).transpose(1, 2).contiguous()
 
 
 def _groups(channels: int) -> int:
