@@ -4,6 +4,14 @@ this machine's dense matmul rate, all measured side by side in one run (interlea
 The table also reports the minor page faults of the timed calls (fresh pages the kernel had to map
 and zero), the allocator's share of a step's system time.
 
+For target (a), each float32 forward+backward step of paper-joints at N = 2048 is also paired with a
+block of back-to-back float32 4096^3 matmuls run right after it for as long as the step took
+(sustained rate: all their FLOPs over all their time). On a shared machine whose other jobs come
+and go, the step and its block then see the same interference for the same length of time; the
+short matmul samples between repetitions (one 0.05-0.4 s product each) can miss it. The paired
+ratio is printed for reference only: the sustained rate swings by up to 2x from one block to the
+next, so it shows how noisy the machine is rather than what the step achieves.
+
 Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denoiser_speed.py [--quick]
 """
 from __future__ import annotations
@@ -23,6 +31,21 @@ from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 
 MM_SIZES = (2048, 4096)
 WARMUP_BELOW_GFLOP = 300.0  # untimed warm-up call of each case below this forward cost
+TARGET_A = ("paper-joints", 2048, "f32", "fwd+bwd")
+
+
+def sustained_matmul_rate(seconds: float, n: int = 4096) -> float:
+    """GFLOP/s of back-to-back float32 n x n matmuls run for at least `seconds` (at least one):
+    total FLOPs over total time, no best-of."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b  # warm-up, untimed
+    done, t0 = 0, time.perf_counter()
+    while True:
+        a @ b
+        done += 1
+        elapsed = time.perf_counter() - t0
+        if elapsed >= seconds:
+            return 2 * n**3 * done / elapsed / 1e9
 
 
 def parse_args() -> argparse.Namespace:
@@ -89,6 +112,7 @@ def main() -> None:
                     fn()  # warm-up (allocator, oneDNN primitives); heavy cases amortise it anyway
             times = {k: [] for k in cases}
             faults = {k: [] for k in cases}
+            paired = []  # (step s, sustained f32 matmul GFLOP/s right after it) for target (a)
             t_group = time.perf_counter()
             for r in range(a.repeats):
                 order = keys[r % len(keys):] + keys[:r % len(keys)]  # rotate to spread drift evenly
@@ -97,6 +121,8 @@ def main() -> None:
                     f0 = minor_faults()
                     times[k].append(timed(cases[k]))
                     faults[k].append(minor_faults() - f0)
+                    if (preset, n) + k == TARGET_A:
+                        paired.append((times[k][-1], sustained_matmul_rate(times[k][-1])))
                 sample_matmul(1)  # the matmul rate is sampled between repetitions too
                 now = time.perf_counter()
                 print(f"  [{preset} N={n}] repeat {r + 1}/{a.repeats} done ({now - t_start:.0f} s elapsed)",
@@ -106,7 +132,7 @@ def main() -> None:
             for k in keys:
                 rows.append(dict(preset=preset, params=params, n=n, prec=k[0], pass_=k[1],
                                  s=median(times[k]), best=min(times[k]), gflop=flops[k], all=times[k],
-                                 faults=median(faults[k])))
+                                 faults=median(faults[k]), paired=paired if (preset, n) + k == TARGET_A else []))
         del net, meta_net
 
     rate = {k: max(v) for k, v in mm.items()}
@@ -136,7 +162,7 @@ def main() -> None:
         print(f"  {r['preset']} N={r['n']} {r['prec']} {r['pass_']}: {', '.join(f'{x:.3f}' for x in r['all'])}")
 
     print("\nTargets:")
-    k = ("paper-joints", 2048, "f32", "fwd+bwd")
+    k = TARGET_A
     if k in by_key:
         print("  (a) paper-joints N=2048 float32 fwd+bwd >= 60% of the float32 matmul rate:")
         for stat, step, ref in (("median step / median matmul sample", "s", f32_mm_med),
@@ -144,6 +170,13 @@ def main() -> None:
                                 ("median step / best matmul (strictest)", "s", f32_mm)):
             ratio = by_key[k]["gflop"] / by_key[k][step] / ref
             print(f"      {stat:38s}: {ratio * 100:.1f}% -> {'PASS' if ratio >= 0.6 else 'FAIL'}")
+        pairs = [by_key[k]["gflop"] / t / mm_rate for t, mm_rate in by_key[k]["paired"]]
+        ratio = median(pairs)
+        print(f"      {'median of paired step / sustained':38s}: {ratio * 100:.1f}% (for reference, not a pass "
+              f"criterion: the sustained rate itself swings with the machine's load; each step against a "
+              f"same-length block of f32 4096^3 matmuls right after it: "
+              + ", ".join(f"{t:.2f} s at {r:.0f} GFLOP/s -> {x * 100:.0f}%" for (t, r), x in zip(by_key[k]["paired"], pairs))
+              + ")")
     else:
         print("  (a) paper-joints N=2048 float32 fwd+bwd: not measured in this run")
     print("  (b) bfloat16 autocast >= 1.8x faster than float32 (ratio of medians | ratio of bests):")
