@@ -17,6 +17,7 @@ Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/denois
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import resource
 import sys
@@ -34,10 +35,15 @@ WARMUP_BELOW_GFLOP = 300.0  # untimed warm-up call of each case below this forwa
 TARGET_A = ("paper-joints", 2048, "f32", "fwd+bwd")
 
 
+@functools.cache
+def _square_operands(n: int) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.randn(n, n), torch.randn(n, n)
+
+
 def sustained_matmul_rate(seconds: float, n: int = 4096) -> float:
     """GFLOP/s of back-to-back float32 n x n matmuls run for at least `seconds` (at least one):
     total FLOPs over total time, no best-of."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
+    a, b = _square_operands(n)
     a @ b  # warm-up, untimed
     done, t0 = 0, time.perf_counter()
     while True:
@@ -112,7 +118,7 @@ def main() -> None:
                     fn()  # warm-up (allocator, oneDNN primitives); heavy cases amortise it anyway
             times = {k: [] for k in cases}
             faults = {k: [] for k in cases}
-            paired = []  # (step s, sustained f32 matmul GFLOP/s right after it) for target (a)
+            paired = {k: [] for k in cases}  # target (a) only: (step s, sustained f32 GFLOP/s right after it)
             t_group = time.perf_counter()
             for r in range(a.repeats):
                 order = keys[r % len(keys):] + keys[:r % len(keys)]  # rotate to spread drift evenly
@@ -122,7 +128,7 @@ def main() -> None:
                     times[k].append(timed(cases[k]))
                     faults[k].append(minor_faults() - f0)
                     if (preset, n) + k == TARGET_A:
-                        paired.append((times[k][-1], sustained_matmul_rate(times[k][-1])))
+                        paired[k].append((times[k][-1], sustained_matmul_rate(times[k][-1])))
                 sample_matmul(1)  # the matmul rate is sampled between repetitions too
                 now = time.perf_counter()
                 print(f"  [{preset} N={n}] repeat {r + 1}/{a.repeats} done ({now - t_start:.0f} s elapsed)",
@@ -132,7 +138,7 @@ def main() -> None:
             for k in keys:
                 rows.append(dict(preset=preset, params=params, n=n, prec=k[0], pass_=k[1],
                                  s=median(times[k]), best=min(times[k]), gflop=flops[k], all=times[k],
-                                 faults=median(faults[k]), paired=paired if (preset, n) + k == TARGET_A else []))
+                                 faults=median(faults[k]), paired=paired[k]))
         del net, meta_net
 
     rate = {k: max(v) for k, v in mm.items()}

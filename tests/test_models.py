@@ -42,7 +42,7 @@ def test_shapes_and_zero_init():
 
 def test_residual_stream_is_row_major():
     """The encoder's features and every block's tokens are contiguous (B, N, C): a transposed layout
-    would make each residual add and layer norm a strided copy (it once cost 5% of a step)."""
+    would make each residual add and layer norm a strided copy (it once cost up to 15% of a step)."""
     model = _randomise(Denoiser(CFG))
     ref, normals, x_t, t = _inputs()
     f_ref = model.encode(ref, normals)

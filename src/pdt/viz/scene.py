@@ -15,6 +15,7 @@ The loaders that build a Scene from pdt's output files are in `pdt.viz.loaders`.
 from __future__ import annotations
 
 import colorsys
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,7 +50,7 @@ TRAJECTORY_COLOR = (0.20, 0.45, 0.85)
 
 
 @dataclass(kw_only=True)
-class Layer:
+class Layer(ABC):
     """What every layer has: a unique name, its input group, whether it starts visible, and the
     offset it takes in the side-by-side layout."""
 
@@ -61,9 +62,9 @@ class Layer:
 
     kind = "layer"
 
+    @abstractmethod
     def coordinates(self) -> np.ndarray:
         """All positions of the layer, (K, 3) float64 (for bounds)."""
-        raise NotImplementedError
 
 
 @dataclass(kw_only=True)
