@@ -1,8 +1,14 @@
-"""Closest-point queries, the per-step cost of SGA: libigl's AABB tree (the previous backend)
-against fcpw's BVH (pdt.geometry.proximity.SurfaceQuery), side by side in one run.
+"""Closest-point queries and inside tests, the per-step cost of SGA, side by side in one run.
 
-For each mesh and query set, both backends answer the same 2048 queries; repetitions are
-interleaved and the medians compared. It also prints the largest disagreement in distance.
+Closest points: libigl's AABB tree (the previous backend) against fcpw's BVH
+(pdt.geometry.proximity.SurfaceQuery). For each mesh and query set, both backends answer the same
+2048 queries; repetitions are interleaved and the medians compared. It also prints the largest
+disagreement in distance.
+
+Inside tests (inward SGA asks one every step): libigl's fast winding number (which rebuilds its
+tree on every call) against fcpw's ray parity, which SurfaceQuery uses on closed, oriented,
+one-piece meshes, on the procedural characters and the icospheres; it prints how many of the
+answers differ (none may) among the queries farther than 1e-6 of the diagonal from the surface.
 
 Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/closest_points.py [--quick]
 """
@@ -65,6 +71,41 @@ def main() -> None:
             mi, mf = median(t_igl), median(t_fast)
             print(f"| icosphere-{level} | {len(f)} | {name} | {mi * 1e3:.1f} | {mf * 1e3:.1f} | {mi / mf:.2f}x | "
                   f"{np.abs(d_igl - d_fast).max():.1e} |", flush=True)
+    inside_tests(a, rng)
+
+
+def inside_tests(a: argparse.Namespace, rng: np.random.Generator) -> None:
+    from pdt.data.characters import characters
+
+    meshes = [(shape.name, shape.vertices, shape.faces) for shape, _ in characters(3, 0)]
+    for level in a.subdivisions:
+        ico = trimesh.creation.icosphere(subdivisions=level, radius=0.5)
+        meshes.append((f"icosphere-{level}", np.asarray(ico.vertices), np.asarray(ico.faces)))
+    print(f"\n| mesh | faces | queries | libigl winding number ms | fcpw ray parity ms | speed-up | answers that differ (off the surface) |")
+    print("|---|---|---|---|---|---|---|")
+    for name, v, f in meshes:
+        v, f = np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+        fast = SurfaceQuery(v, f)
+        if not fast.uses_ray_parity:
+            print(f"| {name} | {len(f)} | - | - | - | - | not a closed one-piece mesh: winding number kept |")
+            continue
+        for count in (512, a.points):
+            on = trimesh.Trimesh(v, f, process=False).sample(count, seed=int(rng.integers(1 << 31)))
+            q = np.ascontiguousarray(on + rng.normal(scale=0.01, size=on.shape))
+            t_igl, t_fast = [], []
+            for r in range(a.repeats):
+                first, second = (t_igl, t_fast) if r % 2 == 0 else (t_fast, t_igl)
+                for ts in (first, second):
+                    if ts is t_igl:
+                        ts.append(timed(lambda: igl.fast_winding_number(v, f, q)))
+                    else:
+                        ts.append(timed(lambda: fast.inside(q)))
+            # within 1e-6 of the diagonal from the surface the two differ by design (there it is "on")
+            away = ~fast._on_surface(q)
+            differ = int(((igl.fast_winding_number(v, f, q) > 0.5) != fast.inside(q))[away].sum())
+            mi, mf = median(t_igl), median(t_fast)
+            print(f"| {name} | {len(f)} | {count} near the surface | {mi * 1e3:.1f} | {mf * 1e3:.2f} | {mi / mf:.1f}x | "
+                  f"{differ} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import trimesh
 
 from pdt.geometry.proximity import SurfaceQuery
@@ -71,7 +72,9 @@ def test_inside_on_a_huge_mesh_uses_a_proxy_and_agrees():
 
     m = trimesh.creation.icosphere(7)  # 327,680 faces: above the proxy threshold
     assert len(m.faces) > WINDING_PROXY_FACES
-    s = SurfaceQuery(np.asarray(m.vertices), np.asarray(m.faces))
+    # a small hole: no longer closed, so the winding number (here on the proxy) answers, not ray parity
+    s = SurfaceQuery(np.asarray(m.vertices), np.asarray(m.faces)[20:])
+    assert not s.uses_ray_parity
     q = np.random.default_rng(0).uniform(-1.2, 1.2, (3000, 3))
     r = np.linalg.norm(q, axis=1)
     got = s.inside(q)
@@ -98,3 +101,82 @@ def test_closest_agrees_with_libigl_on_a_curved_mesh():
     bary = trimesh.triangles.points_to_barycentric(v[f[fidx]], closest)
     assert bary.min() > -1e-9 and bary.max() < 1 + 1e-9
     np.testing.assert_allclose(sq, ((pts - closest) ** 2).sum(axis=1), atol=1e-12)
+
+
+def _overlapping_spheres():
+    a = trimesh.creation.icosphere(3, radius=0.3)
+    b = a.copy()
+    b.apply_translation([0.2, 0.0, 0.0])
+    return trimesh.util.concatenate([a, b])
+
+
+@pytest.mark.parametrize("case", ["sphere", "box", "character", "huge sphere"])
+def test_ray_parity_path_on_closed_meshes_agrees_with_the_winding_number(case):
+    """Closed, consistently oriented, one-piece meshes take fcpw's ray parity; it must give the
+    winding number's answer everywhere, near the surface too."""
+    import igl
+
+    if case == "character":
+        from pdt.data.characters import characters
+
+        shape = characters(1, 0)[0][0]
+        v, f = shape.vertices, shape.faces
+    else:
+        m = {"sphere": lambda: trimesh.creation.icosphere(3, radius=0.5), "box": trimesh.creation.box,
+             "huge sphere": lambda: trimesh.creation.icosphere(7, radius=0.5)}[case]()
+        v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    s = SurfaceQuery(v, f)
+    assert s.uses_ray_parity
+    tm = trimesh.Trimesh(v, f, process=False)
+    rng = np.random.default_rng(0)
+    on, fi = trimesh.sample.sample_surface(tm, 500, seed=1)
+    n = tm.face_normals[fi]
+    q = np.concatenate([rng.uniform(-0.7, 0.7, (1000, 3)), on + 1e-3 * n, on - 1e-3 * n])
+    got = s.inside(q)
+    want = igl.fast_winding_number(np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64), q) > 0.5
+    np.testing.assert_array_equal(got, want)
+    assert got[1000:1500].sum() == 0 and got[1500:].all()  # just outside / just inside every face
+    if case == "huge sphere":
+        assert s._wn is None  # no winding-number proxy was built
+    # on the surface itself (the vertices, points on faces, and within 5e-7 of them) parity is
+    # undefined and the winding number 0.5: not inside
+    on_surface = np.concatenate([np.asarray(v, dtype=np.float64), on, on + 5e-7 * n, on - 5e-7 * n])
+    assert not s.inside(on_surface).any()
+
+
+@pytest.mark.parametrize("case", ["open", "inverted", "overlapping parts", "folded through itself",
+                                  "duplicated vertices"])
+def test_meshes_that_keep_the_winding_number(case):
+    """Where parity and winding number can differ (holes, inverted orientation, overlapping closed
+    parts, a one-piece closed surface pushed through itself), the winding number answers; unwelded
+    copies of a closed mesh still count as closed."""
+    import igl
+
+    m = trimesh.creation.icosphere(3 if case != "folded through itself" else 4, radius=0.5)
+    v, f = np.asarray(m.vertices).copy(), np.asarray(m.faces)
+    if case == "folded through itself":
+        # closed, oriented, one piece, positive volume: only the probes can tell (winding -1 regions)
+        from pdt.geometry.proximity import _simple_closed_surface
+
+        v[v[:, 2] > 0.2, 2] -= 0.5
+        assert _simple_closed_surface(v, f)
+        q = np.random.default_rng(5).uniform(-0.6, 0.6, (2000, 3))
+        w = igl.fast_winding_number(v, np.asarray(f, dtype=np.int64), q)
+        assert (np.round(w) == -1).any()
+    if case == "open":
+        f = f[12:]
+    elif case == "inverted":
+        f = f[:, ::-1]
+    elif case == "overlapping parts":
+        u = _overlapping_spheres()
+        v, f = np.asarray(u.vertices), np.asarray(u.faces)
+    else:  # every face with its own three vertices: the same closed surface once welded
+        v, f = v[f].reshape(-1, 3), np.arange(3 * len(f)).reshape(-1, 3)
+    s = SurfaceQuery(v, f)
+    assert s.uses_ray_parity == (case == "duplicated vertices")
+    if case == "folded through itself":
+        np.testing.assert_array_equal(s.inside(q), w > 0.5)
+    if case == "overlapping parts":  # winding number 2 where the parts overlap: inside (parity would say out)
+        assert s.inside(np.array([[0.1, 0.0, 0.0], [-0.2, 0.0, 0.0], [0.6, 0.0, 0.0]])).tolist() == [True, True, False]
+    if case == "inverted":
+        assert not s.inside(np.zeros((1, 3)))[0]
