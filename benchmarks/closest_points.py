@@ -81,7 +81,7 @@ def inside_tests(a: argparse.Namespace, rng: np.random.Generator) -> None:
     for level in a.subdivisions:
         ico = trimesh.creation.icosphere(subdivisions=level, radius=0.5)
         meshes.append((f"icosphere-{level}", np.asarray(ico.vertices), np.asarray(ico.faces)))
-    print(f"\n| mesh | faces | queries | libigl winding number ms | fcpw ray parity ms | speed-up | answers that differ (off the surface) |")
+    print("\n| mesh | faces | queries | libigl winding number ms | fcpw ray parity ms | speed-up | answers that differ (off the surface) |")
     print("|---|---|---|---|---|---|---|")
     for name, v, f in meshes:
         v, f = np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
