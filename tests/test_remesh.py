@@ -125,3 +125,46 @@ def test_cli_evaluate_remesh(trained_tiny, tmp_path):
     qem_f = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "qem"}
     assert all(qem_f[s] <= ours[s] for s in ours), "baselines get PDT's face count"
     assert all(np.isfinite(float(r["CD"])) for r in rows)
+
+
+# --- the oracle row: PDT's pipeline with a perfect denoiser ----------------------------------------
+
+def test_oracle_keypoints_are_the_artist_vertices_that_enough_points_reach(trained_tiny):
+    from pdt import api
+    from pdt.evaluation.remesh_eval import oracle_keypoints, oracle_reference
+    from pdt.geometry.densify import densify
+    from pdt.geometry.io import Mesh
+
+    box = trimesh.creation.box(extents=(0.8, 0.6, 0.4))
+    artist = np.asarray(box.vertices)
+    dense = Mesh(*densify(artist, np.asarray(box.faces), resolution=48))
+    kp = oracle_keypoints(dense, artist, threshold=0.02, min_cluster=1, num_points=2048)
+    # every corner is some reference point's nearest vertex; the clusters sit exactly on the corners
+    assert len(kp) == 8
+    np.testing.assert_allclose(np.sort(kp, axis=0), np.sort(artist, axis=0), atol=1e-12)
+    # a vertex that fewer than min_cluster points reach is lost, whatever a network would do
+    counts = np.bincount(cKDTree(artist).query(oracle_reference(dense, 2048))[1], minlength=8)
+    kept = oracle_keypoints(dense, artist, threshold=0.02, min_cluster=int(np.median(counts)) + 1, num_points=2048)
+    assert len(kept) == int((counts >= np.median(counts) + 1).sum()) < 8
+    # the reference points are those pdt.sample draws with the same seed
+    _, model, _ = trained_tiny
+    res = api.sample(model, dense, num_points=256, steps=2, seed=3)
+    np.testing.assert_allclose(oracle_reference(dense, 256, seed=3), res.reference, atol=1e-9)
+
+
+def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
+    if not LOWPOLY.is_dir():
+        pytest.skip(f"shipped data not found at {LOWPOLY}")
+    report = tmp_path / "oracle.md"
+    r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--baseline", "oracle",
+            "--baseline", "qem", "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015",
+            "-o", report, "--quiet")
+    assert r.returncode == 0, r.stderr
+    text = report.read_text()
+    assert "| oracle |" in text and "perfect denoiser" in text and "at least 3 points" in text
+    rows = list(csv.DictReader(open(report.with_suffix(".csv"))))
+    oracle = {r["shape"]: r for r in rows if r["method"] == "oracle"}
+    qem_f = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "qem"}
+    assert len(oracle) == 2 and all(qem_f[s] <= int(oracle[s]["F"]) for s in oracle), "QEM gets the oracle's face count"
+    # its vertices are input vertices snapped from artist vertices: most lie on one
+    assert all(float(r["artist_precision"]) >= 0.9 and float(r["artist_recall"]) >= 0.8 for r in oracle.values()), oracle

@@ -135,7 +135,8 @@ def _evaluate(a: argparse.Namespace) -> int:
         raise PdtError(f"--data {a.data}: no meshes found")
     methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
     model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
-    o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed)
+    o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed,
+                    threshold=a.threshold, min_cluster=a.min_cluster)
     report = Path(a.out)
     report.parent.mkdir(parents=True, exist_ok=True)
     means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
@@ -381,13 +382,18 @@ def build_parser() -> argparse.ArgumentParser:
         "a Table-1-like markdown report with a per-shape CSV beside it."))
     er.add_argument("--data", required=True, help="folder of artist meshes, a list file, or one mesh")
     er.add_argument("--checkpoint", default=None)
-    er.add_argument("--baseline", action="append", choices=["qem", "isotropic", "voxel", "cvt", "artist"],
-                    help="baselines to run (repeatable; default: qem, isotropic, voxel, artist; cvt needs the cvt extra)")
+    er.add_argument("--baseline", action="append", choices=["qem", "isotropic", "voxel", "cvt", "artist", "oracle"],
+                    help="baselines to run (repeatable; default: qem, isotropic, voxel, artist; cvt needs the cvt "
+                         "extra; oracle is PDT's pipeline with a perfect denoiser: the ceiling of what follows it)")
     er.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
     er.add_argument("--limit", type=int, default=0, help="evaluate only the first K meshes")
     er.add_argument("--resolution", type=int, default=128, help="densify resolution of the inputs")
     er.add_argument("--points", type=int, default=8192)
     er.add_argument("--steps", type=int, default=None)
+    er.add_argument("--threshold", type=float, default=None,
+                    help="clustering radius of pdt and oracle (default: the checkpoint's, else 0.02)")
+    er.add_argument("--min-cluster", type=int, default=None,
+                    help="minimum cluster size of pdt and oracle (default: the checkpoint's, else 1)")
     er.add_argument("--seed", type=int, default=0)
     er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     er.add_argument("--quiet", action="store_true")

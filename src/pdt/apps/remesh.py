@@ -39,8 +39,8 @@ def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
 
 
 def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int = 8192,
-           steps: int | None = None, threshold: float | None = None, seed: int = 0,
-           target_faces: int | None = None, progress: bool = False) -> RemeshResult:
+           steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None,
+           seed: int = 0, target_faces: int | None = None, progress: bool = False) -> RemeshResult:
     """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3)."""
     if keypoints is None:
         if model is None:
@@ -48,7 +48,7 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
         from pdt.api import sample
 
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", threshold=threshold,
-                     seed=seed, progress=progress)
+                     min_cluster=min_cluster, seed=seed, progress=progress)
         keypoints, notes = res.structure, list(res.notes)
     else:
         keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)

@@ -9,9 +9,12 @@ and the share of output vertices within `tolerance` of an artist vertex.
 Methods: `pdt` (needs a checkpoint), `qem` (plain QEM), `isotropic` (Botsch-Kobbelt isotropic
 remeshing, gpytoolbox, with the edge length that gives the face count), `voxel` (voxel remesh then
 decimation, as Blender's remesh does: the dense input re-voxelised at a coarse resolution, then
-QEM), `cvt` (ACVD's approximate centroidal Voronoi clustering, the `pyacvd` optional extra) and
-`artist` (the artist mesh itself: the reference row). Baselines that take a size get the face count of
-PDT's output for that shape, or the artist's when PDT is not run.
+QEM), `cvt` (ACVD's approximate centroidal Voronoi clustering, the `pyacvd` optional extra),
+`artist` (the artist mesh itself: the reference row) and `oracle` (PDT's pipeline with a perfect
+denoiser, see `oracle_keypoints`: the ceiling of the clustering, snapping and constrained QEM that
+follow the network, at the same number of points, threshold and minimum cluster size). Baselines
+that take a size get the face count of PDT's output for that shape, or the oracle's when PDT is not
+run, or the artist's when neither is.
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ from pdt.geometry.io import Mesh
 from pdt.geometry.qem import qem
 from pdt.geometry.sampling import sample_surface
 
-BASELINES = ("qem", "isotropic", "voxel", "cvt", "artist")
+BASELINES = ("qem", "isotropic", "voxel", "cvt", "artist", "oracle")
 METRICS = ("CD", "MMD", "COV", "1-NNA", "V", "F", "artist_recall", "artist_precision")
 
 
@@ -44,6 +47,8 @@ class EvalOptions:
     steps: int | None = None  # PDT sampling steps (None: the checkpoint's)
     seed: int = 0
     figures: int = 3  # comparison pictures (input and every method) for the first K shapes
+    threshold: float | None = None  # clustering radius of pdt and oracle (None: the checkpoint's, else 0.02)
+    min_cluster: int | None = None  # their minimum cluster size (None: the checkpoint's, else 1)
 
 
 def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions, rng) -> dict[str, float]:
@@ -87,6 +92,36 @@ def cvt_remesh(mesh: Mesh, target_faces: int) -> Mesh:
     return Mesh(np.asarray(out.points, dtype=np.float64), np.asarray(out.faces).reshape(-1, 4)[:, 1:].astype(np.int64))
 
 
+def clustering_options(model, o: EvalOptions) -> tuple[float, int]:
+    """(threshold, min_cluster) of pdt and oracle: the options', else the checkpoint's, else the defaults."""
+    from pdt.config import SampleConfig
+
+    sc = model.config.sample if model is not None else SampleConfig()
+    return (o.threshold if o.threshold is not None else sc.threshold,
+            o.min_cluster if o.min_cluster is not None else sc.min_cluster)
+
+
+def oracle_keypoints(dense: Mesh, artist_vertices: np.ndarray, threshold: float, min_cluster: int,
+                     num_points: int, seed: int = 0) -> np.ndarray:
+    """The keypoints PDT would predict with a perfect denoiser: `num_points` reference points sampled
+    on the input (as `pdt.sample` samples them, same seed), each moved exactly to F(ref), its nearest
+    artist vertex, then clustered with `threshold` and `min_cluster`. Artist vertices that too few
+    reference points map to are lost here whatever the network does."""
+    from pdt.geometry.clustering import cluster
+    from pdt.matching import match
+
+    x0 = match(oracle_reference(dense, num_points, seed), artist_vertices)[0]
+    return cluster(x0, threshold, min_cluster).centroids
+
+
+def oracle_reference(mesh: Mesh, num_points: int, seed: int = 0) -> np.ndarray:
+    """The reference points `pdt.sample` draws on `mesh` with this seed (input coordinates)."""
+    from pdt.geometry.normalize import fit_unit_box
+
+    norm = fit_unit_box(mesh.vertices)  # pdt.sample samples in its unit-box frame
+    return norm.undo(sample_surface(norm.apply(mesh.vertices), mesh.faces, num_points, np.random.default_rng(seed))[0])
+
+
 def _area(mesh: Mesh) -> float:
     a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
     return 0.5 * float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
@@ -107,9 +142,14 @@ def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptio
     except PdtError:  # an open sheet has no inside: thicken it into a thin slab (densify's `shell`)
         dense = Mesh(*densify(artist.vertices, artist.faces, resolution=o.resolution, shell=1.0))
     outputs: dict[str, Mesh] = {}
+    threshold, min_cluster = clustering_options(model, o)
     if "pdt" in methods:
-        outputs["pdt"] = remesh(dense, model=model, num_points=o.num_points, steps=o.steps, seed=o.seed).mesh
-    target = len(outputs["pdt"].faces) if "pdt" in outputs else len(artist.faces)
+        outputs["pdt"] = remesh(dense, model=model, num_points=o.num_points, steps=o.steps, threshold=threshold,
+                                min_cluster=min_cluster, seed=o.seed).mesh
+    if "oracle" in methods:
+        kp = oracle_keypoints(dense, artist.vertices, threshold, min_cluster, o.num_points, o.seed)
+        outputs["oracle"] = remesh(dense, keypoints=kp).mesh
+    target = len(next((outputs[m] for m in ("pdt", "oracle") if m in outputs), artist).faces)
     if "qem" in methods:
         r = qem(dense.vertices, dense.faces, target_faces=target)
         outputs["qem"] = Mesh(r.vertices, r.faces)
@@ -151,7 +191,8 @@ def evaluate(paths: list[Path], methods: list[str], model, o: EvalOptions, repor
         raise PdtError(f"no shape could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
     means = {m: {k: float(np.mean([r[k] for r in rows if r["method"] == m])) for k in METRICS}
              for m in methods if any(r["method"] == m for r in rows)}
-    write_report(report, _markdown(means, len(paths) - len(skipped), o, report.with_suffix(".csv").name), rows, METRICS, pictures, skipped)
+    write_report(report, _markdown(means, len(paths) - len(skipped), o, report.with_suffix(".csv").name, model),
+                 rows, METRICS, pictures, skipped)
     return means
 
 
@@ -163,10 +204,15 @@ def _fmt(k: str, v: float) -> str:
     return f"{v:.3f}"
 
 
-def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str) -> str:
+def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str, model=None) -> str:
     head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
     body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
+    threshold, min_cluster = clustering_options(model, o)
+    oracle = (f"oracle: PDT's pipeline with a perfect denoiser (each of the {o.num_points} reference points moved "
+              f"to its nearest artist vertex, clustered at threshold {threshold:g} with at least {min_cluster} "
+              f"points, snapped, constrained QEM). " if "oracle" in means else "")
     return (f"# Remeshing evaluation ({n} shapes)\n\nConventions: {CONVENTIONS} Inputs: artist meshes densified "
             f"at resolution {o.resolution} (winding number + marching cubes); {o.samples} surface samples per "
             f"mesh; artist recall/precision at {o.tolerance}. Baselines get PDT's face count per shape (the "
-            f"artist's without PDT). Per-shape values: {csv_name}.\n\n" + head + body)
+            f"oracle's without PDT, the artist's without either). {oracle}Per-shape values: {csv_name}.\n\n"
+            + head + body)
