@@ -36,6 +36,15 @@ def query_sets(v: np.ndarray, f: np.ndarray, n: int, rng: np.random.Generator) -
     }
 
 
+def interleaved(first, second, repeats: int) -> tuple[float, float]:
+    """Median seconds of two calls timed in alternating order (which goes first swaps every repeat)."""
+    times: tuple[list, list] = ([], [])
+    for r in range(repeats):
+        for i in ((0, 1) if r % 2 == 0 else (1, 0)):
+            times[i].append(timed(first if i == 0 else second))
+    return median(times[0]), median(times[1])
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--points", type=int, default=2048)
@@ -58,17 +67,9 @@ def main() -> None:
         fast = SurfaceQuery(v, f)
         for name, q in query_sets(v, f, a.points, rng).items():
             q = np.ascontiguousarray(q)
-            t_igl, t_fast = [], []
-            for r in range(a.repeats):
-                first, second = (t_igl, t_fast) if r % 2 == 0 else (t_fast, t_igl)
-                for ts in (first, second):
-                    if ts is t_igl:
-                        ts.append(timed(lambda: tree.squared_distance(v, f, q)))
-                    else:
-                        ts.append(timed(lambda: fast.closest(q)))
+            mi, mf = interleaved(lambda: tree.squared_distance(v, f, q), lambda: fast.closest(q), a.repeats)
             d_igl = np.sqrt(tree.squared_distance(v, f, q)[0])
             d_fast = np.sqrt(fast.closest(q)[1])
-            mi, mf = median(t_igl), median(t_fast)
             print(f"| icosphere-{level} | {len(f)} | {name} | {mi * 1e3:.1f} | {mf * 1e3:.1f} | {mi / mf:.2f}x | "
                   f"{np.abs(d_igl - d_fast).max():.1e} |", flush=True)
     inside_tests(a, rng)
@@ -92,18 +93,10 @@ def inside_tests(a: argparse.Namespace, rng: np.random.Generator) -> None:
         for count in (512, a.points):
             on = trimesh.Trimesh(v, f, process=False).sample(count, seed=int(rng.integers(1 << 31)))
             q = np.ascontiguousarray(on + rng.normal(scale=0.01, size=on.shape))
-            t_igl, t_fast = [], []
-            for r in range(a.repeats):
-                first, second = (t_igl, t_fast) if r % 2 == 0 else (t_fast, t_igl)
-                for ts in (first, second):
-                    if ts is t_igl:
-                        ts.append(timed(lambda: igl.fast_winding_number(v, f, q)))
-                    else:
-                        ts.append(timed(lambda: fast.inside(q)))
+            mi, mf = interleaved(lambda: igl.fast_winding_number(v, f, q), lambda: fast.inside(q), a.repeats)
             # within 1e-6 of the diagonal from the surface the two differ by design (there it is "on")
             away = ~fast._on_surface(q)
             differ = int(((igl.fast_winding_number(v, f, q) > 0.5) != fast.inside(q))[away].sum())
-            mi, mf = median(t_igl), median(t_fast)
             print(f"| {name} | {len(f)} | {count} near the surface | {mi * 1e3:.1f} | {mf * 1e3:.2f} | {mi / mf:.1f}x | "
                   f"{differ} |", flush=True)
 

@@ -169,11 +169,12 @@ def _simple_closed_surface(vertices: np.ndarray, faces: np.ndarray) -> bool:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    _, inverse = np.unique(vertices, axis=0, return_inverse=True)
-    f = inverse.reshape(-1)[faces]
-    if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 2] == f[:, 0])):
+    from pdt.geometry.weld import weld
+
+    welded, f, _ = weld(vertices, faces, 0.0)  # exact duplicates only
+    if len(f) != len(faces):  # a face with a repeated vertex
         return False
-    n = int(f.max()) + 1
+    n = len(welded)
     a, b = f[:, [0, 1, 2]].reshape(-1), f[:, [1, 2, 0]].reshape(-1)
     directed = a * n + b
     # every directed edge once (manifold, consistently oriented) and its reverse present (closed)
