@@ -10,7 +10,9 @@ mesh files (`--meshes`, keypoints = their welded unique vertices):
 - point distance: the median distance of the transformed points to the nearest vertex;
 - x0 error at t: the median distance between F(ref) and the network's x0 estimate from a
   freshly noised x_t at step t (unit-box frame): where the estimate is poor at high t, the
-  network has not learned F from the reference features, and sampling cannot recover.
+  network has not learned F from the reference features, and sampling cannot recover. For a
+  regression checkpoint (model.kind=regression) it is the error of its one estimate of F(ref);
+- ref error: the same for the estimate x0 = ref (no network), the baseline the network must beat.
 
 Run from the repository root:
   PYTHONPATH=src .venv/bin/python benchmarks/keypoint_fit.py CKPT [CKPT ...] [--seed S] [--count K]
@@ -38,7 +40,7 @@ from pdt.evaluation.metrics import keypoint_recovery  # noqa: E402
 from pdt.geometry.clustering import cluster  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
-T_PROBES = (300, 600, 900)
+T_PROBES = (300, 600, 900, 999)
 
 
 def fit(model, shape, steps: int, tol: float, seed: int, min_clusters=()) -> dict[str, float]:
@@ -55,7 +57,13 @@ def fit(model, shape, steps: int, tol: float, seed: int, min_clusters=()) -> dic
     s = model.config.diffusion.scale
     ref, x0, nrm = item["ref"][None], item["x0"][None] * s, item["normals"][None]
     g = torch.Generator().manual_seed(seed)
+    # the estimate x0 = ref (where model.output=ref-precond starts): what the network must beat
+    out["ref_err"] = float((ref * s - x0).norm(dim=-1).median() / s)
     with torch.no_grad():
+        if model.config.model.kind == "regression":  # one estimate of F(ref), the same at every t
+            err = float(((model.denoiser(ref, nrm) - x0).norm(dim=-1) / s).median())
+            out.update({f"x0_err_t{t}": err for t in T_PROBES})
+            return out
         f_ref = model.denoiser.encode(ref, nrm)
         for t in T_PROBES:
             tt = torch.tensor([t])
@@ -83,7 +91,7 @@ def main() -> None:
         sets[f"procedural seed {a.seed} (first {a.count} of {a.num_shapes})"] = artist_shapes(a.num_shapes, a.seed)[:a.count]
     if a.meshes:
         sets[f"meshes {a.meshes}"] = [load_artist_mesh(p) for p in find_meshes(a.meshes)]
-    keys = ["recall", "precision", "point_dist"] + [f"x0_err_t{t}" for t in T_PROBES]
+    keys = ["recall", "precision", "point_dist", "ref_err"] + [f"x0_err_t{t}" for t in T_PROBES]
     keys += [f"{k}_m{m}" for m in a.min_cluster for k in ("recall", "precision")]
     for name, shapes in sets.items():
         print(f"\n{name}: {len(shapes)} shapes, {a.steps} sampling steps, tolerance {a.tol}")

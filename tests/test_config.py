@@ -44,10 +44,17 @@ def test_overrides():
     ("data.rotate_up=1", "must be true or false"),
     ("model.output=x0", "model.output must be one of eps, ref-offset, ref-precond"),
     ("train.loss_weighting=precond", "needs model.output=ref-precond"),
+    ("model.attention_bias=rope", "model.attention_bias must be none or distance"),
+    ("model.distance_max=0", "model.distance_max must be > 0"),
 ])
 def test_validation_messages(override, message):
     with pytest.raises(PdtError, match=message):
         load_config("tiny", [override])
+
+
+def test_architecture_options_need_the_diffusion_denoiser():
+    with pytest.raises(PdtError, match="not to model.kind=regression"):
+        load_config("tiny", ["model.kind=regression", "model.attention_bias=distance"])
 
 
 def test_config_file(tmp_path):

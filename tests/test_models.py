@@ -183,6 +183,64 @@ def devoxelize_naive(grid, points):
     return out
 
 
+def test_distance_biased_attention_is_exact():
+    """model.attention_bias=distance: each head's logits get -lambda_h |r_i - r_j|^2, computed through
+    four extra q/k dimensions; it must equal the explicit N x N softmax, and lambda must learn."""
+    import math
+
+    from pdt.models.dit import Attention
+    torch.manual_seed(0)
+    attn = Attention(32, 4, distance_max=1000.0)
+    x, r = torch.randn(2, 50, 32), torch.rand(2, 50, 3) - 0.5
+    out = attn(x, r)
+    q, k, v = (y.transpose(1, 2) for y in attn.qkv(x).view(2, 50, 3, 4, 8).unbind(2))
+    lam = attn.log_lambda.exp().view(1, 4, 1, 1)
+    d2 = ((r[:, :, None] - r[:, None]) ** 2).sum(-1)[:, None]
+    w = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(8) - lam * d2, dim=-1)
+    expected = attn.proj((w @ v).transpose(1, 2).reshape(2, 50, 32))
+    assert torch.allclose(out, expected, atol=1e-5)
+    assert not torch.allclose(out, attn(x, r.flip(1)), atol=1e-3), "the bias must depend on geometry"
+    out.square().sum().backward()
+    assert attn.log_lambda.grad is not None and attn.log_lambda.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="reference points"):
+        attn(x)
+
+
+def test_distance_bias_denoiser_is_equivariant_and_needs_ref():
+    import dataclasses
+    cfg = dataclasses.replace(CFG, attention_bias="distance")
+    model = _randomise(Denoiser(cfg)).double()
+    ref, normals, x_t, t = (a.double() if a.is_floating_point() else a for a in _inputs(n=80))
+    perm = torch.randperm(80)
+    out = model(x_t, t, ref=ref, normals=normals)
+    assert torch.allclose(out[:, perm], model(x_t[:, perm], t, ref=ref[:, perm], normals=normals[:, perm]),
+                          atol=1e-10)
+    plain = Denoiser(CFG).double()
+    plain.load_state_dict({k: v for k, v in model.state_dict().items() if "log_lambda" not in k})
+    assert not torch.allclose(out, plain(x_t, t, ref=ref, normals=normals), atol=1e-4)
+    with pytest.raises(ValueError, match="ref"):
+        model(x_t, t, f_ref=model.encode(ref, normals))
+
+
+def test_pos_gate_starts_as_the_paper_and_gates_by_t():
+    """model.pos_gate: F_in = F_ref + (1 + g(t)) F_pos with g zero at initialisation, so an untrained
+    gated model equals the ungated one; once g is not zero, the positional term depends on t."""
+    import dataclasses
+    plain = _randomise(Denoiser(CFG))
+    gated = Denoiser(dataclasses.replace(CFG, pos_gate=True))
+    missing, unexpected = gated.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and all(k.startswith("pos_gate.") for k in missing) and missing
+    ref, normals, x_t, t = _inputs()
+    assert torch.allclose(gated(x_t, t, ref=ref, normals=normals), plain(x_t, t, ref=ref, normals=normals))
+    with torch.no_grad():
+        gated.pos_gate[-1].bias.fill_(-1.0)  # (1 + g) = 0: the positional embedding is switched off
+    f = gated.encode(ref, normals)
+    assert torch.allclose(gated(x_t, t, f_ref=f), gated(x_t + 0.5, t, f_ref=f), atol=1e-6)
+    with torch.no_grad():
+        gated.pos_gate[-1].weight.normal_(0, 0.05)
+    assert not torch.allclose(gated(x_t, t, f_ref=f), gated(x_t + 0.5, t, f_ref=f), atol=1e-4)
+
+
 @pytest.mark.parametrize("r", [2, 5, 8])
 def test_voxelize_devoxelize_match_naive(r):
     g = torch.Generator().manual_seed(r)

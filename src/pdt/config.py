@@ -38,11 +38,26 @@ class ModelConfig:
     output: str = "eps"
     # ref-precond: the prior spread of x0 around scale * ref, per coordinate, in the diffusion frame
     sigma_data: float = 0.15
+    # Attention bias from the reference points' geometry (not in the paper). none: plain attention
+    # (the paper). distance: each head adds -lambda_h |r_i - r_j|^2 to its attention logits, with a
+    # learnable lambda_h >= 0 per head (initialised from 0, a global head, to distance_max), so that
+    # heads can gather features from a neighbourhood of the token's reference point on the surface.
+    attention_bias: str = "none"
+    distance_max: float = 1000.0  # the largest initial lambda (unit-box frame): a radius of ~0.03
+    # Gate the positional embedding by the timestep (not in the paper): F_in = F_ref + (1 + g(t)) F_pos
+    # with g a zero-initialised linear map of the timestep embedding, so that at high noise, where x_t
+    # says nothing, the network can turn down the noise F_pos adds to every token.
+    pos_gate: bool = False
 
     def validate(self) -> None:
         _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
         _check(self.output in OUTPUTS, f"model.output must be one of {', '.join(OUTPUTS)}; got {self.output!r}")
         _check(self.sigma_data > 0, "model.sigma_data must be > 0")
+        _check(self.attention_bias in ("none", "distance"),
+               f"model.attention_bias must be none or distance; got {self.attention_bias!r}")
+        _check(self.distance_max > 0, "model.distance_max must be > 0")
+        _check(self.kind == "diffusion" or (self.attention_bias == "none" and not self.pos_gate),
+               "model.attention_bias and model.pos_gate apply to the diffusion denoiser, not to model.kind=regression")
         _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")
         _check(self.width % self.heads == 0, f"model.width ({self.width}) must be divisible by model.heads ({self.heads})")
         _check(self.mlp_ratio > 0, "model.mlp_ratio must be > 0")

@@ -58,7 +58,9 @@ class Denoiser(nn.Module):
         self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
         self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
         self.t_embed = TimestepEmbedder(cfg.width)
-        self.blocks = nn.ModuleList([DiTBlock(cfg.width, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.depth)])
+        self.pos_gate = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, cfg.width)) if cfg.pos_gate else None
+        dmax = cfg.distance_max if cfg.attention_bias == "distance" else None
+        self.blocks = nn.ModuleList([DiTBlock(cfg.width, cfg.heads, cfg.mlp_ratio, dmax) for _ in range(cfg.depth)])
         self.final = FinalLayer(cfg.width, 3)
         self.initialize_weights()
 
@@ -78,6 +80,9 @@ class Denoiser(nn.Module):
         nn.init.zeros_(self.final.adaLN_modulation[-1].bias)
         nn.init.zeros_(self.final.linear.weight)
         nn.init.zeros_(self.final.linear.bias)
+        if self.pos_gate is not None:  # starts as the paper's F_ref + F_pos
+            nn.init.zeros_(self.pos_gate[-1].weight)
+            nn.init.zeros_(self.pos_gate[-1].bias)
 
     def encode(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         """F_ref: reference points (B, N, 3) in the unit box [+ normals (B, N, 3)] -> (B, N, C)."""
@@ -90,16 +95,25 @@ class Denoiser(nn.Module):
         """x_t: (B, N, 3) noisy points (diffusion frame), t: (B,) step indices -> eps (B, N, 3).
 
         Pass f_ref = encode(ref, normals) (B, N, C) when sampling; in training pass ref/normals.
-        With cfg.output other than "eps", pass ref (unit box) as well, also when f_ref is given.
+        With cfg.output other than "eps" or cfg.attention_bias "distance", pass ref (unit box) as
+        well, also when f_ref is given.
         """
         if f_ref is None:
             f_ref = self.encode(ref, normals)
         # F_in = F_ref + F_pos, (B, N, C). Row-major whatever layout f_ref comes in (free when it is):
         # every elementwise op of the residual stream follows this tensor's layout (see PVCNN.forward).
-        tokens = (f_ref + self.pos_embed(x_t)).contiguous()
         c = self.t_embed(t)  # (B, C)
+        pos = self.pos_embed(x_t)
+        if self.pos_gate is not None:
+            pos = pos * (1 + self.pos_gate(c)[:, None])
+        tokens = (f_ref + pos).contiguous()
+        geo = None
+        if self.cfg.attention_bias == "distance":
+            if ref is None:
+                raise ValueError("model.attention_bias=distance: pass the reference points (ref=...)")
+            geo = ref
         for block in self.blocks:
-            tokens = block(tokens, c)
+            tokens = block(tokens, c, geo)
         head = self.final(tokens, c)  # (B, N, 3)
         if self.cfg.output == "eps":
             return head

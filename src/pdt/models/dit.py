@@ -41,36 +41,80 @@ def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch
     return x * (1 + scale[:, None]) + shift[:, None]
 
 
+def distance_lambdas(heads: int, largest: float) -> torch.Tensor:
+    """Initial per-head lambdas of the distance bias: ~0 (a global head), then geometric up to largest."""
+    if heads == 1:
+        return torch.tensor([largest])
+    return torch.tensor([1e-2] + [largest ** (k / (heads - 1)) for k in range(1, heads)])
+
+
 class Attention(nn.Module):
-    def __init__(self, width: int, heads: int):
+    """Multi-head self-attention; with distance_max set, each head h adds -lambda_h |r_i - r_j|^2 to
+    its logits (r: the tokens' reference points, lambda_h = exp(log_lambda_h) learnable).
+
+    The bias is exact and keeps the fused kernels: with D = d + 4, q' = [q sqrt(D/d), sqrt(D) (r_i, 1)],
+    k' = [k, 2 lambda r_j, -lambda |r_j|^2], v' = [v, 0], so q'.k'/sqrt(D) = q.k/sqrt(d) - lambda
+    |r_i - r_j|^2 + lambda |r_i|^2, and the last term is constant along each softmax row. It runs in
+    float32 (bfloat16 would round lambda r_i.r_j to whole logits).
+    """
+
+    def __init__(self, width: int, heads: int, distance_max: float | None = None):
         super().__init__()
         self.heads = heads
         self.qkv = nn.Linear(width, 3 * width)
         self.proj = nn.Linear(width, width)
+        if distance_max is not None:
+            self.log_lambda = nn.Parameter(distance_lambdas(heads, distance_max).log())
+        else:
+            self.log_lambda = None
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, geo: torch.Tensor | None = None) -> torch.Tensor:
         b, n, c = x.shape
         # unbind (not qkv[0], qkv[1], qkv[2]): its backward is one stack into the fused qkv gradient,
         # not three zero-filled full-size buffers summed; q, k, v stay strided views of one matmul.
         q, k, v = (y.transpose(1, 2) for y in self.qkv(x).view(b, n, 3, self.heads, c // self.heads).unbind(2))
-        out = attention(q, k, v)  # (B, H, N, C/H)
+        if self.log_lambda is None:
+            out = attention(q, k, v)  # (B, H, N, C/H)
+        else:
+            if geo is None:
+                raise ValueError("distance-biased attention needs the reference points (geo)")
+            out = self._biased(q, k, v, geo).to(v.dtype)
         return self.proj(out.transpose(1, 2).reshape(b, n, c))
+
+    def _biased(self, q, k, v, geo: torch.Tensor) -> torch.Tensor:
+        b, h, n, d = q.shape
+        big = d + 4
+        dt = torch.float64 if q.dtype == torch.float64 else torch.float32
+        r = geo.to(dt)[:, None]  # (B, 1, N, 3)
+        lam = self.log_lambda.to(dt).exp().view(1, h, 1, 1)
+        ones = torch.ones_like(r[..., :1])
+        q_ext = (math.sqrt(big) * torch.cat([r, ones], dim=-1)).expand(b, h, n, 4)
+        k_ext = torch.cat([2.0 * lam * r, -lam * (r * r).sum(-1, keepdim=True)], dim=-1)  # (B, H, N, 4)
+        qf = torch.cat([q.to(dt) * math.sqrt(big / d), q_ext], dim=-1)
+        kf = torch.cat([k.to(dt), k_ext], dim=-1)
+        vf = torch.cat([v.to(dt), v.new_zeros(b, h, n, 4, dtype=dt)], dim=-1)
+        with torch.autocast(x_device_type(q), enabled=False):
+            return attention(qf, kf, vf)[..., :d]
+
+
+def x_device_type(t: torch.Tensor) -> str:
+    return t.device.type if t.device.type in ("cpu", "cuda") else "cpu"
 
 
 class DiTBlock(nn.Module):
-    def __init__(self, width: int, heads: int, mlp_ratio: float):
+    def __init__(self, width: int, heads: int, mlp_ratio: float, distance_max: float | None = None):
         super().__init__()
         self.norm1 = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
-        self.attn = Attention(width, heads)
+        self.attn = Attention(width, heads, distance_max)
         self.norm2 = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
         hidden = int(width * mlp_ratio)
         self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 6 * width))
 
-    def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        # x: (B, N, C) tokens, c: (B, C) timestep conditioning
+    def forward(self, x: torch.Tensor, c: torch.Tensor, geo: torch.Tensor | None = None) -> torch.Tensor:
+        # x: (B, N, C) tokens, c: (B, C) timestep conditioning, geo: (B, N, 3) reference points or None
         shift1, scale1, gate1, shift2, scale2, gate2 = self.adaLN_modulation(c).chunk(6, dim=-1)
-        x = x + gate1[:, None] * self.attn(modulate(self.norm1(x), shift1, scale1))
+        x = x + gate1[:, None] * self.attn(modulate(self.norm1(x), shift1, scale1), geo)
         x = x + gate2[:, None] * self.mlp(modulate(self.norm2(x), shift2, scale2))
         return x
 
