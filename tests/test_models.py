@@ -222,6 +222,26 @@ def test_distance_bias_denoiser_is_equivariant_and_needs_ref():
         model(x_t, t, f_ref=model.encode(ref, normals))
 
 
+def test_encoder_blocks_refine_f_ref_from_the_reference_points_only():
+    """model.encoder_depth: distance-biased transformer blocks over F_ref, before F_pos is added."""
+    import dataclasses
+
+    from pdt.models.regressor import Regressor
+    cfg = dataclasses.replace(CFG, encoder_depth=2)
+    model = _randomise(Denoiser(cfg)).double()
+    ref, normals, x_t, t = (a.double() if a.is_floating_point() else a for a in _inputs(n=80))
+    f = model.encode(ref, normals)
+    assert len(model.encoder_blocks) == 2 and f.shape == (2, 80, 32)
+    plain = Denoiser(CFG).double()
+    plain.load_state_dict({k: v for k, v in model.state_dict().items() if not k.startswith("encoder_blocks.")})
+    assert not torch.allclose(f, plain.encode(ref, normals), atol=1e-4)
+    perm = torch.randperm(80)
+    assert torch.allclose(model.encode(ref[:, perm], normals[:, perm]), f[:, perm], atol=1e-10)
+    assert torch.allclose(model(x_t, t, f_ref=f), model(x_t, t, ref=ref, normals=normals), atol=1e-10)
+    reg = Regressor(dataclasses.replace(CFG, kind="regression", encoder_depth=1))
+    assert len(reg.encoder_blocks) == 1 and reg(ref.float(), normals.float()).shape == (2, 80, 3)
+
+
 def test_pos_gate_starts_as_the_paper_and_gates_by_t():
     """model.pos_gate: F_in = F_ref + (1 + g(t)) F_pos with g zero at initialisation, so an untrained
     gated model equals the ungated one; once g is not zero, the positional term depends on t."""

@@ -48,6 +48,11 @@ class ModelConfig:
     # with g a zero-initialised linear map of the timestep embedding, so that at high noise, where x_t
     # says nothing, the network can turn down the noise F_pos adds to every token.
     pos_gate: bool = False
+    # Transformer blocks over the reference points' PVCNN features before F_pos is added (not in the
+    # paper): self-attention with the distance bias above (distance_max), so that tokens gather fine
+    # local geometry from their neighbours on the surface. It sees only the reference points, never
+    # x_t, and is computed once per shape when sampling. 0: the paper's F_ref = PVCNN(P_ref).
+    encoder_depth: int = 0
 
     def validate(self) -> None:
         _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
@@ -56,6 +61,7 @@ class ModelConfig:
         _check(self.attention_bias in ("none", "distance"),
                f"model.attention_bias must be none or distance; got {self.attention_bias!r}")
         _check(self.distance_max > 0, "model.distance_max must be > 0")
+        _check(self.encoder_depth >= 0, "model.encoder_depth must be >= 0")
         _check(self.kind == "diffusion" or (self.attention_bias == "none" and not self.pos_gate),
                "model.attention_bias and model.pos_gate apply to the diffusion denoiser, not to model.kind=regression")
         _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")

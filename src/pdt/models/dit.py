@@ -119,6 +119,23 @@ class DiTBlock(nn.Module):
         return x
 
 
+class EncoderBlock(nn.Module):
+    """A pre-norm transformer block over reference-point features with distance-biased attention
+    (no timestep): model.encoder_depth of these refine F_ref."""
+
+    def __init__(self, width: int, heads: int, mlp_ratio: float, distance_max: float):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(width, eps=1e-6)
+        self.attn = Attention(width, heads, distance_max)
+        self.norm2 = nn.LayerNorm(width, eps=1e-6)
+        hidden = int(width * mlp_ratio)
+        self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
+
+    def forward(self, x: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
+        x = x + self.attn(self.norm1(x), geo)
+        return x + self.mlp(self.norm2(x))
+
+
 class FinalLayer(nn.Module):
     def __init__(self, width: int, out_dim: int):
         super().__init__()

@@ -10,6 +10,7 @@ import torch
 from torch import nn
 
 from pdt.config import ModelConfig
+from pdt.models.dit import EncoderBlock
 from pdt.models.pvcnn import PVCNN
 
 
@@ -18,6 +19,8 @@ class Regressor(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
+        self.encoder_blocks = nn.ModuleList(EncoderBlock(cfg.width, cfg.heads, cfg.mlp_ratio, cfg.distance_max)
+                                            for _ in range(cfg.encoder_depth))
         hidden = int(cfg.width * cfg.mlp_ratio)
         layers: list[nn.Module] = []
         for _ in range(max(1, cfg.depth)):
@@ -29,7 +32,10 @@ class Regressor(nn.Module):
     def encode(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         if self.cfg.use_normals and normals is None:
             raise ValueError("this model was configured with use_normals=True: pass the reference normals")
-        return self.reference_encoder(ref, normals)
+        f = self.reference_encoder(ref, normals)
+        for block in self.encoder_blocks:
+            f = block(f, ref)
+        return f
 
     def forward(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         """ref (B, N, 3) unit-box reference points [+ normals] -> (B, N, 3) predicted F(ref) in the
