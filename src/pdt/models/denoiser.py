@@ -13,7 +13,7 @@ import torch
 from torch import nn
 
 from pdt.config import ModelConfig
-from pdt.models.dit import DiTBlock, EncoderBlock, FinalLayer, TimestepEmbedder
+from pdt.models.dit import DiTBlock, FinalLayer, TimestepEmbedder, encode_reference, encoder_blocks
 from pdt.models.pvcnn import PVCNN
 
 
@@ -56,8 +56,7 @@ class Denoiser(nn.Module):
             self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt(), persistent=False)
             self.scale = float(scale)
         self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
-        self.encoder_blocks = nn.ModuleList(EncoderBlock(cfg.width, cfg.heads, cfg.mlp_ratio, cfg.distance_max)
-                                            for _ in range(cfg.encoder_depth))
+        self.encoder_blocks = encoder_blocks(cfg)
         self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
         self.t_embed = TimestepEmbedder(cfg.width)
         self.pos_gate = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, cfg.width)) if cfg.pos_gate else None
@@ -88,12 +87,7 @@ class Denoiser(nn.Module):
 
     def encode(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         """F_ref: reference points (B, N, 3) in the unit box [+ normals (B, N, 3)] -> (B, N, C)."""
-        if self.cfg.use_normals and normals is None:
-            raise ValueError("this model was configured with use_normals=True: pass the reference normals")
-        f = self.reference_encoder(ref, normals)
-        for block in self.encoder_blocks:
-            f = block(f, ref)
-        return f
+        return encode_reference(self, ref, normals)
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, f_ref: torch.Tensor | None = None,
                 ref: torch.Tensor | None = None, normals: torch.Tensor | None = None) -> torch.Tensor:

@@ -93,12 +93,8 @@ class Attention(nn.Module):
         qf = torch.cat([q.to(dt) * math.sqrt(big / d), q_ext], dim=-1)
         kf = torch.cat([k.to(dt), k_ext], dim=-1)
         vf = torch.cat([v.to(dt), v.new_zeros(b, h, n, 4, dtype=dt)], dim=-1)
-        with torch.autocast(x_device_type(q), enabled=False):
+        with torch.autocast(q.device.type, enabled=False):
             return attention(qf, kf, vf)[..., :d]
-
-
-def x_device_type(t: torch.Tensor) -> str:
-    return t.device.type if t.device.type in ("cpu", "cuda") else "cpu"
 
 
 class DiTBlock(nn.Module):
@@ -134,6 +130,22 @@ class EncoderBlock(nn.Module):
     def forward(self, x: torch.Tensor, geo: torch.Tensor) -> torch.Tensor:
         x = x + self.attn(self.norm1(x), geo)
         return x + self.mlp(self.norm2(x))
+
+
+def encoder_blocks(cfg) -> nn.ModuleList:
+    """model.encoder_depth EncoderBlocks (empty for the paper's F_ref = PVCNN(P_ref))."""
+    return nn.ModuleList(EncoderBlock(cfg.width, cfg.heads, cfg.mlp_ratio, cfg.distance_max)
+                         for _ in range(cfg.encoder_depth))
+
+
+def encode_reference(model: nn.Module, ref: torch.Tensor, normals: torch.Tensor | None) -> torch.Tensor:
+    """F_ref of a Denoiser or Regressor: its PVCNN, then its encoder blocks; (B, N, 3) -> (B, N, C)."""
+    if model.cfg.use_normals and normals is None:
+        raise ValueError("this model was configured with use_normals=True: pass the reference normals")
+    f = model.reference_encoder(ref, normals)
+    for block in model.encoder_blocks:
+        f = block(f, ref)
+    return f
 
 
 class FinalLayer(nn.Module):

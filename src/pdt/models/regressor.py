@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from pdt.config import ModelConfig
-from pdt.models.dit import EncoderBlock
+from pdt.models.dit import encode_reference, encoder_blocks
 from pdt.models.pvcnn import PVCNN
 
 
@@ -19,8 +19,7 @@ class Regressor(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
-        self.encoder_blocks = nn.ModuleList(EncoderBlock(cfg.width, cfg.heads, cfg.mlp_ratio, cfg.distance_max)
-                                            for _ in range(cfg.encoder_depth))
+        self.encoder_blocks = encoder_blocks(cfg)
         hidden = int(cfg.width * cfg.mlp_ratio)
         layers: list[nn.Module] = []
         for _ in range(max(1, cfg.depth)):
@@ -30,12 +29,7 @@ class Regressor(nn.Module):
         self.head = nn.Linear(cfg.width, 3)
 
     def encode(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
-        if self.cfg.use_normals and normals is None:
-            raise ValueError("this model was configured with use_normals=True: pass the reference normals")
-        f = self.reference_encoder(ref, normals)
-        for block in self.encoder_blocks:
-            f = block(f, ref)
-        return f
+        return encode_reference(self, ref, normals)
 
     def forward(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         """ref (B, N, 3) unit-box reference points [+ normals] -> (B, N, 3) predicted F(ref) in the
