@@ -222,6 +222,53 @@ def test_distance_bias_denoiser_is_equivariant_and_needs_ref():
         model(x_t, t, f_ref=model.encode(ref, normals))
 
 
+def test_cross_bias_queries_from_the_skip_estimate():
+    """model.attention_bias=cross: the logits get -lambda_h |p_i - r_j|^2 with p_i the no-network
+    estimate of x0 (ref-precond's skip term, in the unit box): ~r_i at high noise, ~y_i at low noise.
+    The pair form of Attention must equal the explicit softmax, and the denoiser must pass p."""
+    import dataclasses
+    import math
+
+    from pdt.diffusion.ddpm import Diffusion
+    from pdt.diffusion.schedules import get_schedule
+    from pdt.models.dit import Attention
+    torch.manual_seed(0)
+    attn = Attention(32, 4, distance_max=1000.0).double()
+    x, p, r = (torch.randn(2, 50, 32).double(), torch.rand(2, 50, 3).double() - 0.5,
+               torch.rand(2, 50, 3).double() - 0.5)
+    q, k, v = (y.transpose(1, 2) for y in attn.qkv(x).view(2, 50, 3, 4, 8).unbind(2))
+    lam = attn.log_lambda.exp().view(1, 4, 1, 1)
+    d2 = ((p[:, :, None] - r[:, None]) ** 2).sum(-1)[:, None]
+    w = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(8) - lam * d2, dim=-1)
+    expected = attn.proj((w @ v).transpose(1, 2).reshape(2, 50, 32))
+    assert torch.allclose(attn(x, (p, r)), expected, atol=1e-10)
+    assert torch.allclose(attn.float()(x.float(), (p.float(), r.float())), expected.float(), atol=1e-4)
+    attn.double()
+    assert not torch.allclose(attn(x, (p, r)), attn(x, r), atol=1e-3)
+
+    diff = Diffusion(get_schedule("exponential", 1000))
+    cfg = dataclasses.replace(CFG, attention_bias="cross", sigma_data=0.15)
+    model = _randomise(Denoiser(cfg, diff.alpha_bar, 2.0)).double()
+    ref, normals, x_t, _ = (a.double() if a.is_floating_point() else a for a in _inputs())
+    t = torch.tensor([3, 999])
+    est = model.skip_estimate(x_t, t, ref)
+    ab = torch.as_tensor(diff.alpha_bar, dtype=torch.float64)[t].view(-1, 1, 1)
+    y = x_t / ab.sqrt() / 2.0
+    assert torch.allclose(est[0], y[0], atol=1e-3) and torch.allclose(est[1], ref[1], atol=1e-2)
+    seen = []
+    hook = model.blocks[0].attn.register_forward_hook(lambda m, args, out: seen.append(args[1]))
+    out = model(x_t, t, ref=ref, normals=normals)
+    hook.remove()
+    assert torch.allclose(seen[0][0], est) and seen[0][1] is ref
+    perm = torch.randperm(50)
+    assert torch.allclose(out[:, perm], model(x_t[:, perm], t, ref=ref[:, perm], normals=normals[:, perm]),
+                          atol=1e-10)
+    with pytest.raises(ValueError, match="ref"):
+        model(x_t, t, f_ref=model.encode(ref, normals))
+    with pytest.raises(ValueError, match="alpha_bar"):
+        Denoiser(cfg)
+
+
 def test_encoder_blocks_refine_f_ref_from_the_reference_points_only():
     """model.encoder_depth: distance-biased transformer blocks over F_ref, before F_pos is added."""
     import dataclasses

@@ -48,9 +48,10 @@ class Denoiser(nn.Module):
     def __init__(self, cfg: ModelConfig, alpha_bar=None, scale: float | None = None):
         super().__init__()
         self.cfg = cfg
-        if cfg.output != "eps":
+        if cfg.output != "eps" or cfg.attention_bias == "cross":
             if alpha_bar is None or scale is None:
-                raise ValueError(f"model.output={cfg.output} needs the schedule's alpha_bar and the diffusion scale")
+                raise ValueError(f"model.output={cfg.output} with model.attention_bias={cfg.attention_bias} needs "
+                                 "the schedule's alpha_bar and the diffusion scale")
             ab = torch.as_tensor(alpha_bar, dtype=torch.float64)
             self.register_buffer("sqrt_ab", ab.sqrt(), persistent=False)  # float64, cast at use
             self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt(), persistent=False)
@@ -60,7 +61,7 @@ class Denoiser(nn.Module):
         self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
         self.t_embed = TimestepEmbedder(cfg.width)
         self.pos_gate = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, cfg.width)) if cfg.pos_gate else None
-        dmax = cfg.distance_max if cfg.attention_bias == "distance" else None
+        dmax = cfg.distance_max if cfg.attention_bias != "none" else None
         self.blocks = nn.ModuleList([DiTBlock(cfg.width, cfg.heads, cfg.mlp_ratio, dmax) for _ in range(cfg.depth)])
         self.final = FinalLayer(cfg.width, 3)
         self.initialize_weights()
@@ -94,8 +95,8 @@ class Denoiser(nn.Module):
         """x_t: (B, N, 3) noisy points (diffusion frame), t: (B,) step indices -> eps (B, N, 3).
 
         Pass f_ref = encode(ref, normals) (B, N, C) when sampling; in training pass ref/normals.
-        With cfg.output other than "eps" or cfg.attention_bias "distance", pass ref (unit box) as
-        well, also when f_ref is given.
+        With cfg.output other than "eps" or a cfg.attention_bias, pass ref (unit box) as well, also
+        when f_ref is given.
         """
         if f_ref is None:
             f_ref = self.encode(ref, normals)
@@ -107,10 +108,10 @@ class Denoiser(nn.Module):
             pos = pos * (1 + self.pos_gate(c)[:, None])
         tokens = (f_ref + pos).contiguous()
         geo = None
-        if self.cfg.attention_bias == "distance":
+        if self.cfg.attention_bias != "none":
             if ref is None:
-                raise ValueError("model.attention_bias=distance: pass the reference points (ref=...)")
-            geo = ref
+                raise ValueError(f"model.attention_bias={self.cfg.attention_bias}: pass the reference points (ref=...)")
+            geo = ref if self.cfg.attention_bias == "distance" else (self.skip_estimate(x_t, t, ref), ref)
         for block in self.blocks:
             tokens = block(tokens, c, geo)
         head = self.final(tokens, c)  # (B, N, 3)
@@ -128,6 +129,16 @@ class Denoiser(nn.Module):
             norm = (sigma**2 + sd**2).sqrt()
             x0 = r + (sd**2 / norm**2) * (x_t / sa - r) + (sigma * sd / norm) * head
         return (x_t - sa * x0) / s1
+
+    def skip_estimate(self, x_t: torch.Tensor, t: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+        """The estimate of x0 with no network, in the unit box: the posterior mean under the prior
+        x0 ~ N(scale ref, sigma_data^2) (ref-precond's skip term). It is ~ref at high noise and
+        ~x_t / sqrt(alpha_bar) at low noise; attention_bias=cross uses it as the query position."""
+        dt = torch.float64 if x_t.dtype == torch.float64 else torch.float32
+        r, x = ref.to(dt) * self.scale, x_t.to(dt)
+        sa, s1 = self.sqrt_ab[t].to(dt).view(-1, 1, 1), self.sqrt_1m_ab[t].to(dt).view(-1, 1, 1)
+        sigma, sd = s1 / sa, self.cfg.sigma_data
+        return (r + (sd**2 / (sigma**2 + sd**2)) * (x / sa - r)) / self.scale
 
 
 def parameter_count(model: nn.Module) -> int:

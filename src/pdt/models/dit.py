@@ -49,12 +49,13 @@ def distance_lambdas(heads: int, largest: float) -> torch.Tensor:
 
 
 class Attention(nn.Module):
-    """Multi-head self-attention; with distance_max set, each head h adds -lambda_h |r_i - r_j|^2 to
-    its logits (r: the tokens' reference points, lambda_h = exp(log_lambda_h) learnable).
+    """Multi-head self-attention; with distance_max set, each head h adds -lambda_h |p_i - r_j|^2 to
+    its logits (r: the tokens' reference points, lambda_h = exp(log_lambda_h) learnable; p: the
+    query tokens' positions, r itself unless geo is a pair (p, r)).
 
-    The bias is exact and keeps the fused kernels: with D = d + 4, q' = [q sqrt(D/d), sqrt(D) (r_i, 1)],
+    The bias is exact and keeps the fused kernels: with D = d + 4, q' = [q sqrt(D/d), sqrt(D) (p_i, 1)],
     k' = [k, 2 lambda r_j, -lambda |r_j|^2], v' = [v, 0], so q'.k'/sqrt(D) = q.k/sqrt(d) - lambda
-    |r_i - r_j|^2 + lambda |r_i|^2, and the last term is constant along each softmax row. It runs in
+    |p_i - r_j|^2 + lambda |p_i|^2, and the last term is constant along each softmax row. It runs in
     float32 (bfloat16 would round lambda r_i.r_j to whole logits).
     """
 
@@ -68,7 +69,8 @@ class Attention(nn.Module):
         else:
             self.log_lambda = None
 
-    def forward(self, x: torch.Tensor, geo: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, geo: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None
+                ) -> torch.Tensor:
         b, n, c = x.shape
         # unbind (not qkv[0], qkv[1], qkv[2]): its backward is one stack into the fused qkv gradient,
         # not three zero-filled full-size buffers summed; q, k, v stay strided views of one matmul.
@@ -81,14 +83,15 @@ class Attention(nn.Module):
             out = self._biased(q, k, v, geo).to(v.dtype)
         return self.proj(out.transpose(1, 2).reshape(b, n, c))
 
-    def _biased(self, q, k, v, geo: torch.Tensor) -> torch.Tensor:
+    def _biased(self, q, k, v, geo) -> torch.Tensor:
         b, h, n, d = q.shape
         big = d + 4
         dt = torch.float64 if q.dtype == torch.float64 else torch.float32
-        r = geo.to(dt)[:, None]  # (B, 1, N, 3)
+        p, r = geo if isinstance(geo, tuple) else (geo, geo)
+        p, r = p.to(dt)[:, None], r.to(dt)[:, None]  # (B, 1, N, 3)
         lam = self.log_lambda.to(dt).exp().view(1, h, 1, 1)
-        ones = torch.ones_like(r[..., :1])
-        q_ext = (math.sqrt(big) * torch.cat([r, ones], dim=-1)).expand(b, h, n, 4)
+        ones = torch.ones_like(p[..., :1])
+        q_ext = (math.sqrt(big) * torch.cat([p, ones], dim=-1)).expand(b, h, n, 4)
         k_ext = torch.cat([2.0 * lam * r, -lam * (r * r).sum(-1, keepdim=True)], dim=-1)  # (B, H, N, 4)
         qf = torch.cat([q.to(dt) * math.sqrt(big / d), q_ext], dim=-1)
         kf = torch.cat([k.to(dt), k_ext], dim=-1)
@@ -107,8 +110,9 @@ class DiTBlock(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 6 * width))
 
-    def forward(self, x: torch.Tensor, c: torch.Tensor, geo: torch.Tensor | None = None) -> torch.Tensor:
-        # x: (B, N, C) tokens, c: (B, C) timestep conditioning, geo: (B, N, 3) reference points or None
+    def forward(self, x: torch.Tensor, c: torch.Tensor, geo=None) -> torch.Tensor:
+        # x: (B, N, C) tokens, c: (B, C) timestep conditioning, geo: None, (B, N, 3) reference points,
+        # or a pair (query positions, reference points) (see Attention)
         shift1, scale1, gate1, shift2, scale2, gate2 = self.adaLN_modulation(c).chunk(6, dim=-1)
         x = x + gate1[:, None] * self.attn(modulate(self.norm1(x), shift1, scale1), geo)
         x = x + gate2[:, None] * self.mlp(modulate(self.norm2(x), shift2, scale2))
