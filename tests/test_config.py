@@ -44,7 +44,7 @@ def test_overrides():
     ("data.rotate_up=1", "must be true or false"),
     ("model.output=x0", "model.output must be one of eps, ref-offset, ref-precond"),
     ("train.loss_weighting=precond", "needs model.output=ref-precond"),
-    ("model.attention_bias=rope", "model.attention_bias must be none, distance or cross"),
+    ("model.attention_bias=rope", "model.attention_bias must be none, distance, cross or surface"),
     ("model.distance_max=0", "model.distance_max must be > 0"),
 ])
 def test_validation_messages(override, message):

@@ -269,6 +269,33 @@ def test_cross_bias_queries_from_the_skip_estimate():
         Denoiser(cfg)
 
 
+def test_surface_bias_reads_the_reference_features_not_the_other_tokens():
+    """model.attention_bias=surface: keys and values come from F_ref, so a token's output depends on
+    its own x_t and on the shape, never on another token's x_t (no neighbour averaging of noise)."""
+    import dataclasses
+
+    from pdt.diffusion.ddpm import Diffusion
+    from pdt.diffusion.schedules import get_schedule
+    diff = Diffusion(get_schedule("exponential", 1000))
+    cfg = dataclasses.replace(CFG, attention_bias="surface", output="ref-precond")
+    model = _randomise(Denoiser(cfg, diff.alpha_bar, 2.0)).double()
+    ref, normals, x_t, _ = (a.double() if a.is_floating_point() else a for a in _inputs())
+    t = torch.tensor([40, 700])
+    out = model(x_t, t, ref=ref, normals=normals)
+    moved = x_t.clone()
+    moved[:, 1:] += torch.randn_like(moved[:, 1:])
+    again = model(moved, t, ref=ref, normals=normals)
+    assert torch.allclose(again[:, 0], out[:, 0], atol=1e-10)
+    assert not torch.allclose(again[:, 1:], out[:, 1:], atol=1e-4)
+    other = ref.clone()
+    other[:, 1:] += 0.05
+    assert not torch.allclose(model(x_t, t, ref=other, normals=normals)[:, 0], out[:, 0], atol=1e-6)
+    cross = Denoiser(dataclasses.replace(cfg, attention_bias="cross"), diff.alpha_bar, 2.0).double()
+    cross.load_state_dict(model.state_dict())
+    assert not torch.allclose(cross(moved, t, ref=ref, normals=normals)[:, 0],
+                              cross(x_t, t, ref=ref, normals=normals)[:, 0], atol=1e-6)
+
+
 def test_encoder_blocks_refine_f_ref_from_the_reference_points_only():
     """model.encoder_depth: distance-biased transformer blocks over F_ref, before F_pos is added."""
     import dataclasses

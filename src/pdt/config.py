@@ -44,7 +44,9 @@ class ModelConfig:
     # heads can gather features from a neighbourhood of the token's reference point on the surface.
     # cross: -lambda_h |p_i - r_j|^2, p_i the token's current estimate of x0 with no network (the
     # posterior mean under x0 ~ N(r_i, sigma_data^2): r_i at high noise, x_t / sqrt(alpha_bar) at low),
-    # so that heads can read the surface near where the point is now.
+    # so that heads can read the surface near where the point is now. surface: the same bias, with
+    # keys and values taken from F_ref alone (attention to the reference surface, not to the other
+    # tokens), so that no head can average its neighbours' noisy x_t.
     attention_bias: str = "none"
     distance_max: float = 1000.0  # the largest initial lambda (unit-box frame): a radius of ~0.03
     # Gate the positional embedding by the timestep (not in the paper): F_in = F_ref + (1 + g(t)) F_pos
@@ -61,8 +63,8 @@ class ModelConfig:
         _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
         _check(self.output in OUTPUTS, f"model.output must be one of {', '.join(OUTPUTS)}; got {self.output!r}")
         _check(self.sigma_data > 0, "model.sigma_data must be > 0")
-        _check(self.attention_bias in ("none", "distance", "cross"),
-               f"model.attention_bias must be none, distance or cross; got {self.attention_bias!r}")
+        _check(self.attention_bias in ("none", "distance", "cross", "surface"),
+               f"model.attention_bias must be none, distance, cross or surface; got {self.attention_bias!r}")
         _check(self.distance_max > 0, "model.distance_max must be > 0")
         _check(self.encoder_depth >= 0, "model.encoder_depth must be >= 0")
         _check(self.kind == "diffusion" or (self.attention_bias == "none" and not self.pos_gate),

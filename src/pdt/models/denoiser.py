@@ -48,7 +48,7 @@ class Denoiser(nn.Module):
     def __init__(self, cfg: ModelConfig, alpha_bar=None, scale: float | None = None):
         super().__init__()
         self.cfg = cfg
-        if cfg.output != "eps" or cfg.attention_bias == "cross":
+        if cfg.output != "eps" or cfg.attention_bias in ("cross", "surface"):
             if alpha_bar is None or scale is None:
                 raise ValueError(f"model.output={cfg.output} with model.attention_bias={cfg.attention_bias} needs "
                                  "the schedule's alpha_bar and the diffusion scale")
@@ -112,8 +112,9 @@ class Denoiser(nn.Module):
             if ref is None:
                 raise ValueError(f"model.attention_bias={self.cfg.attention_bias}: pass the reference points (ref=...)")
             geo = ref if self.cfg.attention_bias == "distance" else (self.skip_estimate(x_t, t, ref), ref)
+        source = f_ref if self.cfg.attention_bias == "surface" else None
         for block in self.blocks:
-            tokens = block(tokens, c, geo)
+            tokens = block(tokens, c, geo, source)
         head = self.final(tokens, c)  # (B, N, 3)
         if self.cfg.output == "eps":
             return head

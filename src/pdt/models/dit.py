@@ -69,12 +69,17 @@ class Attention(nn.Module):
         else:
             self.log_lambda = None
 
-    def forward(self, x: torch.Tensor, geo: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None
-                ) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, geo: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
+                source: torch.Tensor | None = None) -> torch.Tensor:
+        """x: (B, N, C) tokens; source: (B, N, C) tokens to take keys and values from (default x)."""
         b, n, c = x.shape
         # unbind (not qkv[0], qkv[1], qkv[2]): its backward is one stack into the fused qkv gradient,
         # not three zero-filled full-size buffers summed; q, k, v stay strided views of one matmul.
         q, k, v = (y.transpose(1, 2) for y in self.qkv(x).view(b, n, 3, self.heads, c // self.heads).unbind(2))
+        if source is not None:
+            w_kv, b_kv = self.qkv.weight[c:], self.qkv.bias[c:]
+            kv = nn.functional.linear(source, w_kv, b_kv).view(b, n, 2, self.heads, c // self.heads)
+            k, v = (y.transpose(1, 2) for y in kv.unbind(2))
         if self.log_lambda is None:
             out = attention(q, k, v)  # (B, H, N, C/H)
         else:
@@ -110,11 +115,14 @@ class DiTBlock(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(width, 6 * width))
 
-    def forward(self, x: torch.Tensor, c: torch.Tensor, geo=None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, c: torch.Tensor, geo=None, source: torch.Tensor | None = None
+                ) -> torch.Tensor:
         # x: (B, N, C) tokens, c: (B, C) timestep conditioning, geo: None, (B, N, 3) reference points,
-        # or a pair (query positions, reference points) (see Attention)
+        # or a pair (query positions, reference points) (see Attention); source: None, or (B, N, C)
+        # features to attend to instead of the tokens (F_ref, for attention_bias=surface)
         shift1, scale1, gate1, shift2, scale2, gate2 = self.adaLN_modulation(c).chunk(6, dim=-1)
-        x = x + gate1[:, None] * self.attn(modulate(self.norm1(x), shift1, scale1), geo)
+        src = None if source is None else self.norm1(source)
+        x = x + gate1[:, None] * self.attn(modulate(self.norm1(x), shift1, scale1), geo, src)
         x = x + gate2[:, None] * self.mlp(modulate(self.norm2(x), shift2, scale2))
         return x
 
