@@ -107,11 +107,13 @@ class Denoiser(nn.Module):
         if self.pos_gate is not None:
             pos = pos * (1 + self.pos_gate(c)[:, None])
         tokens = (f_ref + pos).contiguous()
-        geo = None
+        geo = skip = None
         if self.cfg.attention_bias != "none":
             if ref is None:
                 raise ValueError(f"model.attention_bias={self.cfg.attention_bias}: pass the reference points (ref=...)")
-            geo = ref if self.cfg.attention_bias == "distance" else (self.skip_estimate(x_t, t, ref), ref)
+            if self.cfg.attention_bias != "distance":
+                skip = self.skip_estimate(x_t, t, ref)
+            geo = ref if skip is None else (skip, ref)
         source = f_ref if self.cfg.attention_bias == "surface" else None
         for block in self.blocks:
             tokens = block(tokens, c, geo, source)
@@ -125,16 +127,18 @@ class Denoiser(nn.Module):
         s1 = self.sqrt_1m_ab[t].to(head.dtype).view(-1, 1, 1)
         if self.cfg.output == "ref-offset":
             x0 = r + head
-        else:
+        else:  # x0 = r + c_skip (y - r) + c_out head; the first two terms are skip_estimate's
+            if skip is None:
+                skip = self.skip_estimate(x_t, t, ref)
             sigma, sd = s1 / sa, self.cfg.sigma_data
-            norm = (sigma**2 + sd**2).sqrt()
-            x0 = r + (sd**2 / norm**2) * (x_t / sa - r) + (sigma * sd / norm) * head
+            x0 = (skip * self.scale).to(head.dtype) + (sigma * sd / (sigma**2 + sd**2).sqrt()) * head
         return (x_t - sa * x0) / s1
 
     def skip_estimate(self, x_t: torch.Tensor, t: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
         """The estimate of x0 with no network, in the unit box: the posterior mean under the prior
         x0 ~ N(scale ref, sigma_data^2) (ref-precond's skip term). It is ~ref at high noise and
-        ~x_t / sqrt(alpha_bar) at low noise; attention_bias=cross uses it as the query position."""
+        ~x_t / sqrt(alpha_bar) at low noise. ref-precond's x0 starts from it, and attention_bias=cross
+        and surface use it as the query position."""
         dt = torch.float64 if x_t.dtype == torch.float64 else torch.float32
         r, x = ref.to(dt) * self.scale, x_t.to(dt)
         sa, s1 = self.sqrt_ab[t].to(dt).view(-1, 1, 1), self.sqrt_1m_ab[t].to(dt).view(-1, 1, 1)

@@ -75,10 +75,12 @@ class Attention(nn.Module):
         b, n, c = x.shape
         # unbind (not qkv[0], qkv[1], qkv[2]): its backward is one stack into the fused qkv gradient,
         # not three zero-filled full-size buffers summed; q, k, v stay strided views of one matmul.
-        q, k, v = (y.transpose(1, 2) for y in self.qkv(x).view(b, n, 3, self.heads, c // self.heads).unbind(2))
-        if source is not None:
-            w_kv, b_kv = self.qkv.weight[c:], self.qkv.bias[c:]
-            kv = nn.functional.linear(source, w_kv, b_kv).view(b, n, 2, self.heads, c // self.heads)
+        if source is None:
+            q, k, v = (y.transpose(1, 2) for y in self.qkv(x).view(b, n, 3, self.heads, c // self.heads).unbind(2))
+        else:  # queries from x, keys and values from source, through the same projection
+            w, bias = self.qkv.weight, self.qkv.bias
+            q = nn.functional.linear(x, w[:c], bias[:c]).view(b, n, self.heads, c // self.heads).transpose(1, 2)
+            kv = nn.functional.linear(source, w[c:], bias[c:]).view(b, n, 2, self.heads, c // self.heads)
             k, v = (y.transpose(1, 2) for y in kv.unbind(2))
         if self.log_lambda is None:
             out = attention(q, k, v)  # (B, H, N, C/H)
