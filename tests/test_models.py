@@ -296,6 +296,63 @@ def test_surface_bias_reads_the_reference_features_not_the_other_tokens():
                               cross(x_t, t, ref=ref, normals=normals)[:, 0], atol=1e-6)
 
 
+def test_attention_offsets_return_where_each_head_looked():
+    """model.attention_offsets: each head also returns sum_j w_ij r_j - p_i (three more value
+    dimensions in the same fused call); it must equal the explicit softmax, reach the denoiser's
+    output, keep it permutation-equivariant, and be refused without a distance bias."""
+    import dataclasses
+    import math
+
+    from pdt.config import load_config
+    from pdt.errors import PdtError
+    from pdt.diffusion.ddpm import Diffusion
+    from pdt.diffusion.schedules import get_schedule
+    from pdt.models.dit import Attention
+    torch.manual_seed(0)
+    attn = Attention(32, 4, distance_max=1000.0, offsets=True).double()
+    x, p, r = (torch.randn(2, 50, 32).double(), torch.rand(2, 50, 3).double() - 0.5,
+               torch.rand(2, 50, 3).double() - 0.5)
+    q, k, v = (y.transpose(1, 2) for y in attn.qkv(x).view(2, 50, 3, 4, 8).unbind(2))
+    lam = attn.log_lambda.exp().view(1, 4, 1, 1)
+    d2 = ((p[:, :, None] - r[:, None]) ** 2).sum(-1)[:, None]
+    w = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(8) - lam * d2, dim=-1)
+    offsets = w @ r[:, None] - p[:, None]  # (B, H, N, 3)
+    expected = (attn.proj((w @ v).transpose(1, 2).reshape(2, 50, 32))
+                + attn.offset_proj(Attention.OFFSET_SCALE * offsets.transpose(1, 2).reshape(2, 50, 12)))
+    assert torch.allclose(attn(x, (p, r)), expected, atol=1e-10)
+    # a head that attends (almost) only to the nearest reference point hands over the exact vector
+    sharp = Attention(32, 1, distance_max=1e6, offsets=True).double()
+    with torch.no_grad():
+        sharp.qkv.weight.zero_()
+        sharp.offset_proj.weight.zero_()
+        sharp.offset_proj.weight[:3].copy_(torch.eye(3) / Attention.OFFSET_SCALE)
+        sharp.offset_proj.bias.zero_()
+        sharp.proj.weight.zero_()
+        sharp.proj.bias.zero_()
+    out = sharp(x, (p, r))
+    nearest = r[0, d2[0, 0].argmin(-1)] - p[0]
+    assert torch.allclose(out[0, :, :3], nearest, atol=1e-6)
+    with pytest.raises(ValueError, match="distance bias"):
+        Attention(32, 4, offsets=True)
+    with pytest.raises(PdtError, match="model.attention_offsets needs model.attention_bias"):
+        load_config("tiny", ["model.attention_offsets=true"])
+
+    diff = Diffusion(get_schedule("exponential", 1000))
+    cfg = dataclasses.replace(CFG, attention_bias="surface", output="ref-precond", attention_offsets=True)
+    model = _randomise(Denoiser(cfg, diff.alpha_bar, 2.0)).double()
+    ref, normals, x_t, _ = (a.double() if a.is_floating_point() else a for a in _inputs())
+    t = torch.tensor([40, 700])
+    out = model(x_t, t, ref=ref, normals=normals)
+    perm = torch.randperm(ref.shape[1])
+    assert torch.allclose(out[:, perm], model(x_t[:, perm], t, ref=ref[:, perm], normals=normals[:, perm]),
+                          atol=1e-10)
+    plain = Denoiser(dataclasses.replace(cfg, attention_offsets=False), diff.alpha_bar, 2.0).double()
+    plain.load_state_dict({k: v for k, v in model.state_dict().items() if "offset_proj" not in k})
+    assert not torch.allclose(out, plain(x_t, t, ref=ref, normals=normals), atol=1e-4)
+    out.square().sum().backward()
+    assert model.blocks[0].attn.offset_proj.weight.grad.abs().sum() > 0
+
+
 def test_encoder_blocks_refine_f_ref_from_the_reference_points_only():
     """model.encoder_depth: distance-biased transformer blocks over F_ref, before F_pos is added."""
     import dataclasses

@@ -49,6 +49,10 @@ class ModelConfig:
     # tokens), so that no head can average its neighbours' noisy x_t.
     attention_bias: str = "none"
     distance_max: float = 1000.0  # the largest initial lambda (unit-box frame): a radius of ~0.03
+    # With an attention_bias: every head of the DiT blocks also returns the offset from the query
+    # position to the attention-weighted mean of the reference points it attended to, and a linear
+    # map of these offsets joins the block's output (not in the paper; see models/dit.py Attention).
+    attention_offsets: bool = False
     # Gate the positional embedding by the timestep (not in the paper): F_in = F_ref + (1 + g(t)) F_pos
     # with g a zero-initialised linear map of the timestep embedding, so that at high noise, where x_t
     # says nothing, the network can turn down the noise F_pos adds to every token.
@@ -66,6 +70,8 @@ class ModelConfig:
         _check(self.attention_bias in ("none", "distance", "cross", "surface"),
                f"model.attention_bias must be none, distance, cross or surface; got {self.attention_bias!r}")
         _check(self.distance_max > 0, "model.distance_max must be > 0")
+        _check(not self.attention_offsets or self.attention_bias != "none",
+               "model.attention_offsets needs model.attention_bias (distance, cross or surface)")
         _check(self.encoder_depth >= 0, "model.encoder_depth must be >= 0")
         _check(self.kind == "diffusion" or (self.attention_bias == "none" and not self.pos_gate),
                "model.attention_bias and model.pos_gate apply to the diffusion denoiser, not to model.kind=regression")

@@ -62,7 +62,8 @@ class Denoiser(nn.Module):
         self.t_embed = TimestepEmbedder(cfg.width)
         self.pos_gate = nn.Sequential(nn.SiLU(), nn.Linear(cfg.width, cfg.width)) if cfg.pos_gate else None
         dmax = cfg.distance_max if cfg.attention_bias != "none" else None
-        self.blocks = nn.ModuleList([DiTBlock(cfg.width, cfg.heads, cfg.mlp_ratio, dmax) for _ in range(cfg.depth)])
+        self.blocks = nn.ModuleList([DiTBlock(cfg.width, cfg.heads, cfg.mlp_ratio, dmax, cfg.attention_offsets)
+                                     for _ in range(cfg.depth)])
         self.final = FinalLayer(cfg.width, 3)
         self.initialize_weights()
 

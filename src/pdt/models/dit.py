@@ -57,9 +57,18 @@ class Attention(nn.Module):
     k' = [k, 2 lambda r_j, -lambda |r_j|^2], v' = [v, 0], so q'.k'/sqrt(D) = q.k/sqrt(d) - lambda
     |p_i - r_j|^2 + lambda |p_i|^2, and the last term is constant along each softmax row. It runs in
     float32 (bfloat16 would round lambda r_i.r_j to whole logits).
+
+    With offsets=True each head also returns where it looked: o_h,i = sum_j w_h,ij r_j - p_i, the
+    offset from the query position to the attention-weighted mean of the reference points (three
+    more value dimensions, v' = [v, r_j, 0], in the same fused call). A linear map of the offsets of
+    all heads (times OFFSET_SCALE, so that they have about unit scale) joins the output. A head that
+    picks out a vertex-like reference point then hands the token the exact vector to it, instead of
+    making the network rebuild positions from features.
     """
 
-    def __init__(self, width: int, heads: int, distance_max: float | None = None):
+    OFFSET_SCALE = 10.0
+
+    def __init__(self, width: int, heads: int, distance_max: float | None = None, offsets: bool = False):
         super().__init__()
         self.heads = heads
         self.qkv = nn.Linear(width, 3 * width)
@@ -68,6 +77,9 @@ class Attention(nn.Module):
             self.log_lambda = nn.Parameter(distance_lambdas(heads, distance_max).log())
         else:
             self.log_lambda = None
+        if offsets and distance_max is None:
+            raise ValueError("attention offsets need the distance bias (distance_max)")
+        self.offset_proj = nn.Linear(3 * heads, width) if offsets else None
 
     def forward(self, x: torch.Tensor, geo: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None,
                 source: torch.Tensor | None = None) -> torch.Tensor:
@@ -87,7 +99,12 @@ class Attention(nn.Module):
         else:
             if geo is None:
                 raise ValueError("distance-biased attention needs the reference points (geo)")
-            out = self._biased(q, k, v, geo).to(v.dtype)
+            out = self._biased(q, k, v, geo)
+            if self.offset_proj is not None:
+                out, offsets = out
+                extra = self.offset_proj((offsets * self.OFFSET_SCALE).to(x.dtype).transpose(1, 2).reshape(b, n, -1))
+                return self.proj(out.to(v.dtype).transpose(1, 2).reshape(b, n, c)) + extra
+            out = out.to(v.dtype)
         return self.proj(out.transpose(1, 2).reshape(b, n, c))
 
     def _biased(self, q, k, v, geo) -> torch.Tensor:
@@ -102,16 +119,23 @@ class Attention(nn.Module):
         k_ext = torch.cat([2.0 * lam * r, -lam * (r * r).sum(-1, keepdim=True)], dim=-1)  # (B, H, N, 4)
         qf = torch.cat([q.to(dt) * math.sqrt(big / d), q_ext], dim=-1)
         kf = torch.cat([k.to(dt), k_ext], dim=-1)
-        vf = torch.cat([v.to(dt), v.new_zeros(b, h, n, 4, dtype=dt)], dim=-1)
+        if self.offset_proj is None:
+            vf = torch.cat([v.to(dt), v.new_zeros(b, h, n, 4, dtype=dt)], dim=-1)
+        else:  # + (sum_j w_ij r_j, 0): the weighted mean position each head looked at
+            vf = torch.cat([v.to(dt), r.expand(b, h, n, 3), v.new_zeros(b, h, n, 1, dtype=dt)], dim=-1)
         with torch.autocast(q.device.type, enabled=False):
-            return attention(qf, kf, vf)[..., :d]
+            out = attention(qf, kf, vf)
+        if self.offset_proj is None:
+            return out[..., :d]
+        return out[..., :d], out[..., d:d + 3] - p  # (B, H, N, d), (B, H, N, 3)
 
 
 class DiTBlock(nn.Module):
-    def __init__(self, width: int, heads: int, mlp_ratio: float, distance_max: float | None = None):
+    def __init__(self, width: int, heads: int, mlp_ratio: float, distance_max: float | None = None,
+                 offsets: bool = False):
         super().__init__()
         self.norm1 = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
-        self.attn = Attention(width, heads, distance_max)
+        self.attn = Attention(width, heads, distance_max, offsets)
         self.norm2 = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
         hidden = int(width * mlp_ratio)
         self.mlp = nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
