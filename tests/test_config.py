@@ -46,6 +46,7 @@ def test_overrides():
     ("train.loss_weighting=precond", "needs model.output=ref-precond"),
     ("model.attention_bias=rope", "model.attention_bias must be none, distance, cross or surface"),
     ("model.distance_max=0", "model.distance_max must be > 0"),
+    ("train.input_perturbation=-0.1", "train.input_perturbation must be >= 0"),
 ])
 def test_validation_messages(override, message):
     with pytest.raises(PdtError, match=message):

@@ -47,6 +47,27 @@ def test_exact_resume(tmp_path):
     assert [r["step"] for r in lines] == [2, 4, 6] and all(r["loss"] > 0 and r["points_per_s"] > 0 for r in lines)
 
 
+def test_input_perturbation_reaches_the_loss(tmp_path):
+    """train.input_perturbation: the trainer hands the loss gamma * xi (drawn after t and noise from the
+    step's generator), so the weights differ from a run without it, which stays as it was."""
+    base = Trainer(load_config("tiny", SMALL + ["train.steps=2"]), tmp_path / "a", progress=False)
+    seen = []
+    loss = base.diffusion.loss
+    base.diffusion.loss = lambda *a, **k: (seen.append(k.get("perturbation")), loss(*a, **k))[1]
+    base.fit()
+    assert seen == [None, None]
+    pert = Trainer(load_config("tiny", SMALL + ["train.steps=2", "train.input_perturbation=0.1"]), tmp_path / "b",
+                   progress=False)
+    loss = pert.diffusion.loss
+    pert.diffusion.loss = lambda *a, **k: (seen.append(k.get("perturbation")), loss(*a, **k))[1]
+    pert.fit()
+    xi = seen[2]
+    assert xi is not None and xi.shape == (2, 64, 3) and 0.05 < float(xi.std()) < 0.15
+    assert not torch.equal(seen[2], seen[3]), "a fresh perturbation every step"
+    a, b = _params(base.model), _params(pert.model)
+    assert any(not torch.equal(a[k], b[k]) for k in a)
+
+
 def test_lr_warmup_and_decay(tmp_path):
     """Linear warm-up over 3 steps, constant, then a linear cool-down over the last 4 of 10 steps."""
     cfg = load_config("tiny", SMALL + ["train.steps=10", "train.decay_steps=4", "train.lr=1e-3", "train.log_every=1"])

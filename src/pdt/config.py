@@ -165,12 +165,16 @@ class TrainConfig:
     # model.output=ref-precond: every step's head target gets the same weight, as in EDM)
     loss_weighting: str = "uniform"
     snr_gamma: float = 5.0  # the cap of min-snr weighting
+    # Input perturbation (Ning et al. 2023; not in the paper): build x_t from eps + gamma xi, xi ~ N(0, I),
+    # while the target stays eps, against exposure bias in sampling. 0: off (the paper).
+    input_perturbation: float = 0.0
 
     def validate(self) -> None:
         _check(self.steps >= 1, "train.steps must be >= 1")
         _check(self.loss_weighting in ("uniform", "min-snr", "precond"),
                "train.loss_weighting must be uniform, min-snr or precond")
         _check(self.snr_gamma > 0, "train.snr_gamma must be > 0")
+        _check(self.input_perturbation >= 0, "train.input_perturbation must be >= 0")
         _check(self.batch_size >= 1, "train.batch_size must be >= 1")
         _check(self.lr > 0, "train.lr must be > 0")
         _check(0 <= self.ema_decay < 1, "train.ema_decay must be in [0, 1)")

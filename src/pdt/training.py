@@ -188,6 +188,9 @@ class Trainer:
         g = torch.Generator().manual_seed(_mix(tc.seed, self.step, self.rank))
         t = torch.randint(0, self.diffusion.T, (x0.shape[0],), generator=g).to(self.device)
         noise = torch.randn(x0.shape, generator=g).to(self.device)
+        perturbation = None
+        if tc.input_perturbation > 0:  # drawn after t and noise, so that runs without it are unchanged
+            perturbation = (tc.input_perturbation * torch.randn(x0.shape, generator=g)).to(self.device)
         for group in self.opt.param_groups:
             group["lr"] = self.lr_at(self.step)
         autocast = (torch.autocast(self.device.type, dtype=torch.bfloat16)
@@ -198,7 +201,7 @@ class Trainer:
             else:
                 loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise,
                                            weighting=tc.loss_weighting, snr_gamma=tc.snr_gamma,
-                                           sigma_data=self.cfg.model.sigma_data)
+                                           sigma_data=self.cfg.model.sigma_data, perturbation=perturbation)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip > 0:

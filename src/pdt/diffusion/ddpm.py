@@ -53,8 +53,14 @@ class Diffusion:
         return ab / (1.0 - ab)
 
     def loss(self, eps_fn, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor,
-             weighting: str = "uniform", snr_gamma: float = 5.0, sigma_data: float = 0.15) -> torch.Tensor:
+             weighting: str = "uniform", snr_gamma: float = 5.0, sigma_data: float = 0.15,
+             perturbation: torch.Tensor | None = None) -> torch.Tensor:
         """MSE between the true noise and eps_fn(x_t, t).
+
+        perturbation: input perturbation (Ning et al. 2023): x_t is built from noise + perturbation
+        while the target stays `noise`, so that the network learns not to take x_t at its word. At
+        sampling time x_t comes from the network's own earlier steps, not from the true x0, and a
+        network that reads its answer off x_t commits to its own early errors (exposure bias).
 
         weighting "uniform": the plain mean over every example (the paper, and DDPM's L_simple).
         "min-snr": example b weighted by min(SNR_t, gamma) / SNR_t (Hang et al. 2023, for epsilon
@@ -65,7 +71,7 @@ class Diffusion:
         the denoiser's "ref-precond" output, whose head error is sigma_data / sqrt(sigma_t^2 +
         sigma_data^2) times smaller in eps, this is the plain MSE of the head's target (EDM's weighting).
         """
-        x_t = self.q_sample(x0, t, noise)
+        x_t = self.q_sample(x0, t, noise if perturbation is None else noise + perturbation)
         err = (eps_fn(x_t, t).float() - noise) ** 2
         if weighting == "uniform":
             return torch.mean(err)
