@@ -12,7 +12,10 @@ mesh files (`--meshes`, keypoints = their welded unique vertices):
   freshly noised x_t at step t (unit-box frame): where the estimate is poor at high t, the
   network has not learned F from the reference features, and sampling cannot recover. For a
   regression checkpoint (model.kind=regression) it is the error of its one estimate of F(ref);
-- ref error: the same for the estimate x0 = ref (no network), the baseline the network must beat.
+- ref error: the same for the estimate x0 = ref (no network), the baseline the network must beat;
+- with --by-corner: recall split between corner vertices (|angle defect| > 0.2 rad, the vertices
+  that any geometric simplifier keeps) and the others (on flat regions or along straight creases,
+  where the surface alone does not show them), and the share of corners among the vertices.
 
 Run from the repository root:
   PYTHONPATH=src .venv/bin/python benchmarks/keypoint_fit.py CKPT [CKPT ...] [--seed S] [--count K]
@@ -29,6 +32,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+import trimesh  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
 from _common import print_header  # noqa: E402
@@ -43,12 +47,31 @@ from pdt.geometry.io import Mesh  # noqa: E402
 T_PROBES = (300, 600, 900, 999)
 
 
-def fit(model, shape, steps: int, tol: float, seed: int, min_clusters=()) -> dict[str, float]:
+CORNER_DEFECT = 0.2  # radians
+
+
+def corner_mask(shape) -> np.ndarray:
+    """(K,) bool: whether each target vertex is a corner (|angle defect| > CORNER_DEFECT) of the
+    shape's welded mesh."""
+    tm = trimesh.Trimesh(shape.vertices, shape.faces, process=False)
+    tm.merge_vertices()
+    defect = np.abs(tm.vertex_defects)
+    return defect[cKDTree(tm.vertices).query(shape.targets)[1]] > CORNER_DEFECT
+
+
+def fit(model, shape, steps: int, tol: float, seed: int, min_clusters=(), by_corner: bool = False
+        ) -> dict[str, float]:
     tr = pdt.sample(model, Mesh(shape.vertices, shape.faces), steps=steps, seed=seed)
     norm = tr.normalization
     gt, pts, st = norm.apply(shape.targets), norm.apply(tr.points), norm.apply(tr.structure)
     out = {"point_dist": float(np.median(cKDTree(gt).query(pts)[0]))}
     out.update(keypoint_recovery(st, gt, tol))
+    if by_corner:
+        corner = corner_mask(shape)
+        hit = cKDTree(st).query(gt)[0] <= tol if len(st) else np.zeros(len(gt), bool)
+        out["corner_share"] = float(corner.mean())
+        out["recall_corner"] = float(hit[corner].mean()) if corner.any() else float("nan")
+        out["recall_other"] = float(hit[~corner].mean()) if (~corner).any() else float("nan")
     for m in min_clusters:  # the same points, clustered again with another minimum cluster size
         rec = keypoint_recovery(cluster(pts, model.config.sample.threshold, m).centroids, gt, tol)
         out[f"recall_m{m}"], out[f"precision_m{m}"] = rec["recall"], rec["precision"]
@@ -84,6 +107,8 @@ def main() -> None:
     ap.add_argument("--tol", type=float, default=0.02)
     ap.add_argument("--min-cluster", type=int, nargs="*", default=[],
                     help="also report recall/precision with these minimum cluster sizes (same points)")
+    ap.add_argument("--by-corner", action="store_true",
+                    help="also report recall on corner vertices and on the others")
     a = ap.parse_args()
     print_header("keypoint fit")
     sets = {}
@@ -93,14 +118,16 @@ def main() -> None:
         sets[f"meshes {a.meshes}"] = [load_artist_mesh(p) for p in find_meshes(a.meshes)]
     keys = ["recall", "precision", "point_dist", "ref_err"] + [f"x0_err_t{t}" for t in T_PROBES]
     keys += [f"{k}_m{m}" for m in a.min_cluster for k in ("recall", "precision")]
+    keys += ["corner_share", "recall_corner", "recall_other"] if a.by_corner else []
     for name, shapes in sets.items():
         print(f"\n{name}: {len(shapes)} shapes, {a.steps} sampling steps, tolerance {a.tol}")
         print("| checkpoint | step | " + " | ".join(keys) + " |")
         print("|---" * (len(keys) + 2) + "|")
         for ck in a.checkpoints:
             model = pdt.load(ck)
-            rows = [fit(model, s, a.steps, a.tol, seed=i, min_clusters=a.min_cluster) for i, s in enumerate(shapes)]
-            means = [np.mean([r[k] for r in rows]) for k in keys]
+            rows = [fit(model, s, a.steps, a.tol, seed=i, min_clusters=a.min_cluster, by_corner=a.by_corner)
+                    for i, s in enumerate(shapes)]
+            means = [np.nanmean([r[k] for r in rows]) for k in keys]
             print(f"| {ck} | {model.step} | " + " | ".join(f"{m:.3f}" for m in means) + " |", flush=True)
 
 
