@@ -353,6 +353,50 @@ def test_attention_offsets_return_where_each_head_looked():
     assert model.blocks[0].attn.offset_proj.weight.grad.abs().sum() > 0
 
 
+def test_normal_spread_tells_flat_crease_and_corner_apart():
+    """model.local_normals: the eigenvalues of the normals' second moment over the k nearest points
+    are (0, 0, 1) on a flat patch, two non-zero along a crease, all three at a corner; the PVCNN
+    input gains three channels, and the option needs the normals."""
+    import dataclasses
+
+    from pdt.config import load_config
+    from pdt.errors import PdtError
+    from pdt.models.pvcnn import PVCNN, normal_spread
+    torch.manual_seed(0)
+    pts, nrm = [], []
+    for ax in range(3):  # three faces of a cube meeting at the origin
+        p = torch.rand(300, 3) * 0.2
+        p[:, ax] = 0.0
+        n = torch.zeros(300, 3)
+        n[:, ax] = -1.0
+        pts.append(p)
+        nrm.append(n)
+    p, n = torch.cat(pts)[None], torch.cat(nrm)[None]
+    ev = normal_spread(p, n, 16)[0]
+    assert torch.allclose(ev.sum(-1), torch.ones(900), atol=1e-5)  # unit normals: trace 1
+    r = p[0].norm(dim=-1)
+    on_axis = [(p[0][:, i] < 0.01) & (p[0][:, j] < 0.01) for i, j in ((0, 1), (0, 2), (1, 2))]
+    flat = (p[0] > 0.05).sum(-1) == 2  # inside a face, away from both creases
+    crease = (on_axis[0] | on_axis[1] | on_axis[2]) & (r > 0.08)
+    corner = r < 0.02
+    assert flat.any() and crease.any() and corner.any()
+    assert torch.allclose(ev[flat], torch.tensor([0.0, 0.0, 1.0]).expand(int(flat.sum()), 3), atol=1e-6)
+    assert (ev[crease][:, 0] < 1e-6).all() and (ev[crease][:, 1] > 0.1).all()
+    assert (ev[corner][:, 0] > 0.05).all()
+    enc = PVCNN((8,), (4,), 16, True, local_k=16)
+    assert enc.blocks[0].point_branch[0].in_channels == 9 and enc(p, n).shape == (1, 900, 16)
+    with pytest.raises(ValueError, match="normals"):
+        PVCNN((8,), (4,), 16, False, local_k=16)
+    with pytest.raises(PdtError, match="model.local_normals needs model.use_normals"):
+        load_config("tiny", ["model.local_normals=16", "model.use_normals=false"])
+    model = _randomise(Denoiser(dataclasses.replace(CFG, local_normals=8))).double()
+    ref, normals, x_t, t = (a.double() if a.is_floating_point() else a for a in _inputs(n=80))
+    perm = torch.randperm(80)
+    out = model(x_t, t, ref=ref, normals=normals)
+    assert torch.allclose(out[:, perm], model(x_t[:, perm], t, ref=ref[:, perm], normals=normals[:, perm]),
+                          atol=1e-8)
+
+
 def test_encoder_blocks_refine_f_ref_from_the_reference_points_only():
     """model.encoder_depth: distance-biased transformer blocks over F_ref, before F_pos is added."""
     import dataclasses

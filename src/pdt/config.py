@@ -62,6 +62,10 @@ class ModelConfig:
     # local geometry from their neighbours on the surface. It sees only the reference points, never
     # x_t, and is computed once per shape when sampling. 0: the paper's F_ref = PVCNN(P_ref).
     encoder_depth: int = 0
+    # Extra PVCNN input channels (not in the paper): the eigenvalues of the second moment of the
+    # normals of each reference point's local_normals nearest reference points (a corner detector at
+    # the sampling density; models/pvcnn.py normal_spread). 0: the paper's inputs (points, normals).
+    local_normals: int = 0
 
     def validate(self) -> None:
         _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
@@ -73,6 +77,8 @@ class ModelConfig:
         _check(not self.attention_offsets or self.attention_bias != "none",
                "model.attention_offsets needs model.attention_bias (distance, cross or surface)")
         _check(self.encoder_depth >= 0, "model.encoder_depth must be >= 0")
+        _check(self.local_normals >= 0, "model.local_normals must be >= 0")
+        _check(self.local_normals == 0 or self.use_normals, "model.local_normals needs model.use_normals=true")
         _check(self.kind == "diffusion" or (self.attention_bias == "none" and not self.pos_gate),
                "model.attention_bias and model.pos_gate apply to the diffusion denoiser, not to model.kind=regression")
         _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")

@@ -56,7 +56,8 @@ class Denoiser(nn.Module):
             self.register_buffer("sqrt_ab", ab.sqrt(), persistent=False)  # float64, cast at use
             self.register_buffer("sqrt_1m_ab", (1.0 - ab).sqrt(), persistent=False)
             self.scale = float(scale)
-        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
+        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals,
+                                       cfg.local_normals)
         self.encoder_blocks = encoder_blocks(cfg)
         self.pos_embed = FourierEmbedding(cfg.width, cfg.pos_frequencies)
         self.t_embed = TimestepEmbedder(cfg.width)

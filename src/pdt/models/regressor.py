@@ -18,7 +18,8 @@ class Regressor(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
+        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals,
+                                       cfg.local_normals)
         self.encoder_blocks = encoder_blocks(cfg)
         hidden = int(cfg.width * cfg.mlp_ratio)
         layers: list[nn.Module] = []
