@@ -71,7 +71,8 @@ class PVConv(nn.Module):
 def normal_spread(ref: torch.Tensor, normals: torch.Tensor, k: int) -> torch.Tensor:
     """(B, N, 3) points and unit normals -> (B, N, 3): the eigenvalues, ascending, of the second
     moment of the normals of each point's k nearest points (itself included). On a flat patch they
-    are (0, 0, 1); along a crease two are non-zero, at a corner all three. No gradient flows."""
+    are (0, 0, 1); along a crease two are non-zero, at a corner all three. No gradient flows. It
+    holds the (B, N, N) distances: 256 MB a shape at N = 8192."""
     with torch.no_grad():
         k = min(k, ref.shape[1])
         idx = torch.cdist(ref, ref).topk(k, dim=-1, largest=False).indices  # (B, N, k)
