@@ -222,12 +222,22 @@ def test_distance_bias_denoiser_is_equivariant_and_needs_ref():
         model(x_t, t, f_ref=model.encode(ref, normals))
 
 
+def _explicit_pair_softmax(attn, x, p, r):
+    """The attention weights of Attention(32, 4) with the bias -lambda_h |p_i - r_j|^2, as an
+    explicit N x N softmax, and its values: (w (B, H, N, N), v (B, H, N, 8))."""
+    import math
+    b, n, _ = x.shape
+    q, k, v = (y.transpose(1, 2) for y in attn.qkv(x).view(b, n, 3, 4, 8).unbind(2))
+    lam = attn.log_lambda.exp().view(1, 4, 1, 1)
+    d2 = ((p[:, :, None] - r[:, None]) ** 2).sum(-1)[:, None]
+    return torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(8) - lam * d2, dim=-1), v
+
+
 def test_cross_bias_queries_from_the_skip_estimate():
     """model.attention_bias=cross: the logits get -lambda_h |p_i - r_j|^2 with p_i the no-network
     estimate of x0 (ref-precond's skip term, in the unit box): ~r_i at high noise, ~y_i at low noise.
     The pair form of Attention must equal the explicit softmax, and the denoiser must pass p."""
     import dataclasses
-    import math
 
     from pdt.diffusion.ddpm import Diffusion
     from pdt.diffusion.schedules import get_schedule
@@ -236,10 +246,7 @@ def test_cross_bias_queries_from_the_skip_estimate():
     attn = Attention(32, 4, distance_max=1000.0).double()
     x, p, r = (torch.randn(2, 50, 32).double(), torch.rand(2, 50, 3).double() - 0.5,
                torch.rand(2, 50, 3).double() - 0.5)
-    q, k, v = (y.transpose(1, 2) for y in attn.qkv(x).view(2, 50, 3, 4, 8).unbind(2))
-    lam = attn.log_lambda.exp().view(1, 4, 1, 1)
-    d2 = ((p[:, :, None] - r[:, None]) ** 2).sum(-1)[:, None]
-    w = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(8) - lam * d2, dim=-1)
+    w, v = _explicit_pair_softmax(attn, x, p, r)
     expected = attn.proj((w @ v).transpose(1, 2).reshape(2, 50, 32))
     assert torch.allclose(attn(x, (p, r)), expected, atol=1e-10)
     assert torch.allclose(attn.float()(x.float(), (p.float(), r.float())), expected.float(), atol=1e-4)
@@ -301,7 +308,6 @@ def test_attention_offsets_return_where_each_head_looked():
     dimensions in the same fused call); it must equal the explicit softmax, reach the denoiser's
     output, keep it permutation-equivariant, and be refused without a distance bias."""
     import dataclasses
-    import math
 
     from pdt.config import load_config
     from pdt.errors import PdtError
@@ -312,10 +318,7 @@ def test_attention_offsets_return_where_each_head_looked():
     attn = Attention(32, 4, distance_max=1000.0, offsets=True).double()
     x, p, r = (torch.randn(2, 50, 32).double(), torch.rand(2, 50, 3).double() - 0.5,
                torch.rand(2, 50, 3).double() - 0.5)
-    q, k, v = (y.transpose(1, 2) for y in attn.qkv(x).view(2, 50, 3, 4, 8).unbind(2))
-    lam = attn.log_lambda.exp().view(1, 4, 1, 1)
-    d2 = ((p[:, :, None] - r[:, None]) ** 2).sum(-1)[:, None]
-    w = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(8) - lam * d2, dim=-1)
+    w, v = _explicit_pair_softmax(attn, x, p, r)
     offsets = w @ r[:, None] - p[:, None]  # (B, H, N, 3)
     expected = (attn.proj((w @ v).transpose(1, 2).reshape(2, 50, 32))
                 + attn.offset_proj(Attention.OFFSET_SCALE * offsets.transpose(1, 2).reshape(2, 50, 12)))
@@ -330,7 +333,8 @@ def test_attention_offsets_return_where_each_head_looked():
         sharp.proj.weight.zero_()
         sharp.proj.bias.zero_()
     out = sharp(x, (p, r))
-    nearest = r[0, d2[0, 0].argmin(-1)] - p[0]
+    d2 = ((p[0, :, None] - r[0, None]) ** 2).sum(-1)
+    nearest = r[0, d2.argmin(-1)] - p[0]
     assert torch.allclose(out[0, :, :3], nearest, atol=1e-6)
     with pytest.raises(ValueError, match="distance bias"):
         Attention(32, 4, offsets=True)

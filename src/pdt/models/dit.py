@@ -94,6 +94,7 @@ class Attention(nn.Module):
             q = nn.functional.linear(x, w[:c], bias[:c]).view(b, n, self.heads, c // self.heads).transpose(1, 2)
             kv = nn.functional.linear(source, w[c:], bias[c:]).view(b, n, 2, self.heads, c // self.heads)
             k, v = (y.transpose(1, 2) for y in kv.unbind(2))
+        extra = None
         if self.log_lambda is None:
             out = attention(q, k, v)  # (B, H, N, C/H)
         else:
@@ -103,9 +104,9 @@ class Attention(nn.Module):
             if self.offset_proj is not None:
                 out, offsets = out
                 extra = self.offset_proj((offsets * self.OFFSET_SCALE).to(x.dtype).transpose(1, 2).reshape(b, n, -1))
-                return self.proj(out.to(v.dtype).transpose(1, 2).reshape(b, n, c)) + extra
             out = out.to(v.dtype)
-        return self.proj(out.transpose(1, 2).reshape(b, n, c))
+        y = self.proj(out.transpose(1, 2).reshape(b, n, c))
+        return y if extra is None else y + extra
 
     def _biased(self, q, k, v, geo) -> torch.Tensor:
         b, h, n, d = q.shape
