@@ -111,7 +111,7 @@ def _remesh(a: argparse.Namespace) -> int:
         keypoints = load_mesh(a.keypoints).vertices if not a.keypoints.endswith(".ply") else load_points_ply(a.keypoints)[0]
     model = api.load(a.checkpoint, device=a.device) if a.checkpoint and keypoints is None else None
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
-                 seed=a.seed, target_faces=a.target_faces, progress=not a.quiet)
+                 seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     kp_path = out.with_suffix(".keypoints.ply")
@@ -136,7 +136,7 @@ def _evaluate(a: argparse.Namespace) -> int:
     methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
     model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
     o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed,
-                    threshold=a.threshold, min_cluster=a.min_cluster)
+                    threshold=a.threshold, min_cluster=a.min_cluster, feature_snap=a.feature_snap)
     report = Path(a.out)
     report.parent.mkdir(parents=True, exist_ok=True)
     means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
@@ -314,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
     r.add_argument("--points", type=int, default=8192, help="reference points N (paper: 8192)")
     r.add_argument("--target-faces", type=int, default=None, help="stop at this face count")
+    r.add_argument("--feature-snap", type=float, default=None, metavar="R",
+                   help="move keypoints onto the nearest corner or crease within R (unit box) before snapping "
+                        "them to vertices; 0: off (default: 0.08 for predicted keypoints, 0 for --keypoints)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     r.add_argument("--quiet", action="store_true")
@@ -394,6 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="clustering radius of pdt and oracle (default: the checkpoint's, else 0.02)")
     er.add_argument("--min-cluster", type=int, default=None,
                     help="minimum cluster size of pdt and oracle (default: the checkpoint's, else 1)")
+    er.add_argument("--feature-snap", type=float, default=None, metavar="R",
+                    help="pdt's feature snapping radius in the unit box (default 0.08; 0: off; see pdt remesh)")
     er.add_argument("--seed", type=int, default=0)
     er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     er.add_argument("--quiet", action="store_true")

@@ -1,6 +1,9 @@
 """Remeshing (paper 5.1): dense mesh -> PDT keypoints -> snapped, locked vertices -> constrained QEM.
 
-The predicted keypoints are snapped to their nearest input vertices (deduplicated); those vertices
+Predicted keypoints are first moved onto the nearest sharp feature of the input (corner or crease:
+`pdt.geometry.features.snap_to_features`, radius `feature_snap` of the unit box), since a small
+model places them a few hundredths off. Then they are snapped to their nearest input vertices
+(deduplicated); those vertices
 are locked and QEM collapses every other vertex, so the output's vertices are a subset of the
 input's and its faces follow the input surface. Everything is in the input's own coordinates.
 
@@ -16,6 +19,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
+from pdt.geometry.features import snap_to_features
 from pdt.geometry.io import Mesh
 from pdt.geometry.qem import constrained_qem
 from pdt.geometry.weld import weld
@@ -24,10 +28,13 @@ from pdt.geometry.weld import weld
 @dataclass
 class RemeshResult:
     mesh: Mesh | None  # the low-poly mesh (None for a point-cloud input)
-    keypoints: np.ndarray  # (K, 3) predicted (or given) keypoints, input coordinates
+    keypoints: np.ndarray  # (K, 3) predicted (or given) keypoints, input coordinates, before feature snapping
     locked: np.ndarray  # (L,) input vertex indices the keypoints snapped to (deduplicated; the first
     # of each set of coincident input vertices)
     notes: list[str] = field(default_factory=list)
+
+
+FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
 
 
 def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
@@ -40,8 +47,14 @@ def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
 
 def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int = 8192,
            steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None,
-           seed: int = 0, target_faces: int | None = None, progress: bool = False) -> RemeshResult:
-    """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3)."""
+           seed: int = 0, target_faces: int | None = None, feature_snap: float | None = None,
+           progress: bool = False) -> RemeshResult:
+    """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3).
+
+    feature_snap: the radius, in the input's unit-box frame, within which keypoints are moved onto
+    the nearest corner or crease of the input before they are snapped to its vertices; 0 turns it
+    off. None: FEATURE_SNAP for predicted keypoints, 0 for given ones (taken as exact)."""
+    given = keypoints
     if keypoints is None:
         if model is None:
             raise PdtError("remeshing needs a checkpoint (--checkpoint) or keypoints (--keypoints)")
@@ -66,7 +79,15 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
                      "(triangle soup or texture/normal seams)")
     if len(faces) == 0:
         raise PdtError("every face is degenerate (repeated vertices): nothing to remesh")
-    locked = snap_to_vertices(keypoints, vertices)
+    if feature_snap is None:
+        feature_snap = FEATURE_SNAP if model is not None and given is None else 0.0
+    if feature_snap < 0 or not np.isfinite(feature_snap):
+        raise PdtError(f"feature_snap must be a radius >= 0, got {feature_snap}")
+    moved = keypoints
+    if feature_snap > 0:
+        extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
+        moved = snap_to_features(keypoints, vertices, faces, feature_snap * extent)
+    locked = snap_to_vertices(moved, vertices)
     q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
     extra = len(q.vertices) - len(q.locked)
     if extra:

@@ -49,6 +49,7 @@ class EvalOptions:
     figures: int = 3  # comparison pictures (input and every method) for the first K shapes
     threshold: float | None = None  # clustering radius of pdt and oracle (None: the checkpoint's, else 0.02)
     min_cluster: int | None = None  # their minimum cluster size (None: the checkpoint's, else 1)
+    feature_snap: float | None = None  # pdt's feature snapping radius (None: pdt.apps.remesh.FEATURE_SNAP)
 
 
 def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions, rng) -> dict[str, float]:
@@ -145,7 +146,7 @@ def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptio
     threshold, min_cluster = clustering_options(model, o)
     if "pdt" in methods:
         outputs["pdt"] = remesh(dense, model=model, num_points=o.num_points, steps=o.steps, threshold=threshold,
-                                min_cluster=min_cluster, seed=o.seed).mesh
+                                min_cluster=min_cluster, seed=o.seed, feature_snap=o.feature_snap).mesh
     if "oracle" in methods:
         kp = oracle_keypoints(dense, artist.vertices, threshold, min_cluster, o.num_points, o.seed)
         outputs["oracle"] = remesh(dense, keypoints=kp).mesh

@@ -1,0 +1,100 @@
+"""Moving keypoints onto the sharp features (corners, creases) of a dense surface.
+
+A keypoint predicted near a corner of a scanned or marching-cubes mesh lands a few hundredths of the
+unit box away from it: close enough to say "this corner", not close enough to be on it. Here each
+keypoint is moved to the point that best fits the planes of the faces around it, in the least-squares
+sense of QEM's quadrics (Garland and Heckbert 1997) and of dual contouring (Ju et al. 2002):
+
+    minimise  sum_f a_f w_f (n_f . x - n_f . c_f)^2     over faces f with centroid within `radius`,
+
+with a_f the face area, n_f its unit normal, c_f its centroid and w_f a Gaussian falloff (standard
+deviation `falloff` times the radius) of the distance from the current estimate to c_f. The 3 x 3
+system is solved in its eigenbasis with the directions whose eigenvalue is below `rank_tol` of the
+largest dropped (they keep the current coordinate), so a keypoint on a flat patch only moves onto the plane, one near a crease moves onto
+the crease line, and one near a corner moves to the corner (the three planes' intersection, which
+for a rounded corner lies just off the surface). The estimate is re-centred and solved again
+`iterations` times, each with the radius shrunk by `shrink`, which pulls a keypoint between two
+features toward the nearer one. A move longer than `radius` is refused (the keypoint stays): near
+nearly parallel planes the solution is ill-conditioned.
+
+All lengths are in the mesh's own units; `pdt.remesh` passes them in the unit-box frame scaled back.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pdt.errors import PdtError
+
+
+def face_planes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centroids (F, 3), unit normals (F, 3), areas (F,)) of the non-degenerate faces."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    cross = np.cross(b - a, c - a)
+    norm = np.linalg.norm(cross, axis=1)
+    keep = norm > 1e-14 * max(1.0, float(np.abs(v).max(initial=0.0))) ** 2
+    return ((a + b + c)[keep] / 3.0, cross[keep] / norm[keep, None], 0.5 * norm[keep])
+
+
+def snap_to_features(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, radius: float,
+                     iterations: int = 3, shrink: float = 0.7, rank_tol: float = 0.02, falloff: float = 0.3) -> np.ndarray:
+    """(K, 3) points -> (K, 3) points moved onto the nearest sharp feature of the mesh (see module).
+
+    radius: the first search radius (mesh units), about the expected error of the points.
+    Points with no face within the radius stay where they are. The defaults were chosen on the
+    training meshes of the shipped set (README, remeshing). Raises PdtError for a mesh without
+    faces or a non-positive radius."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if faces is None or len(faces) == 0:
+        raise PdtError("feature snapping needs a mesh with faces")
+    if not (radius > 0 and np.isfinite(radius)):
+        raise PdtError(f"feature snapping radius must be positive, got {radius}")
+    if not (0 < shrink <= 1) or iterations < 1 or not (0 < rank_tol < 1) or not falloff > 0:
+        raise PdtError("feature snapping: need iterations >= 1, 0 < shrink <= 1, 0 < rank_tol < 1 and falloff > 0")
+    if not np.all(np.isfinite(pts)):
+        raise PdtError("feature snapping: the points must be finite")
+    if len(pts) == 0:
+        return pts.copy()
+    cen, nrm, area = face_planes(vertices, faces)
+    if len(cen) == 0:
+        raise PdtError("feature snapping: every face is degenerate")
+    tree = cKDTree(cen)
+    out = pts.copy()
+    r = float(radius)
+    for _ in range(iterations):
+        out = _solve_step(out, pts, tree, cen, nrm, area, r, float(radius), rank_tol, falloff)
+        r *= shrink
+    return out
+
+
+def _solve_step(x: np.ndarray, start: np.ndarray, tree: cKDTree, cen, nrm, area, r: float, max_move: float,
+                rank_tol: float, falloff: float) -> np.ndarray:
+    """One re-centred least-squares solve for every point (vectorised over the gathered faces)."""
+    groups = tree.query_ball_point(x, r)
+    counts = np.fromiter((len(g) for g in groups), dtype=np.int64, count=len(groups))
+    if counts.sum() == 0:
+        return x
+    owner = np.repeat(np.arange(len(x)), counts)
+    idx = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups if len(g)])
+    d2 = ((cen[idx] - x[owner]) ** 2).sum(axis=1)
+    w = area[idx] * np.exp(-d2 / (2.0 * (falloff * r) ** 2))
+    n = nrm[idx]
+    offset = (n * cen[idx]).sum(axis=1)  # plane: n . y = offset
+    A = np.zeros((len(x), 3, 3))
+    b = np.zeros((len(x), 3))
+    np.add.at(A, owner, w[:, None, None] * n[:, :, None] * n[:, None, :])
+    # residual form around the current estimate: A dx = sum w n (offset - n . x)
+    np.add.at(b, owner, (w * (offset - (n * x[owner]).sum(axis=1)))[:, None] * n)
+    has = counts > 0
+    evals, evecs = np.linalg.eigh(A[has])
+    top = evals[:, -1:]
+    inv = np.where(evals > rank_tol * top, 1.0 / np.where(evals > 0, evals, 1.0), 0.0)
+    coeff = np.einsum("kji,kj->ki", evecs, b[has]) * inv
+    dx = np.einsum("kij,kj->ki", evecs, coeff)
+    new = x.copy()
+    new[has] = x[has] + dx
+    too_far = np.linalg.norm(new - start, axis=1) > max_move
+    new[too_far] = x[too_far]
+    return new

@@ -1,0 +1,109 @@
+"""Feature snapping: keypoints near a corner, a crease or a flat patch of a dense mesh."""
+import numpy as np
+import pytest
+import trimesh
+
+from pdt.apps.remesh import remesh, snap_to_vertices
+from pdt.errors import PdtError
+from pdt.geometry.features import face_planes, snap_to_features
+from pdt.geometry.io import Mesh
+
+
+@pytest.fixture(scope="module")
+def cube():
+    """The box [-0.5, 0.5]^3 subdivided into about 12k triangles (sharp corners and creases)."""
+    tm = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    for _ in range(5):
+        tm = tm.subdivide()
+    return np.asarray(tm.vertices), np.asarray(tm.faces)
+
+
+def test_face_planes_drop_degenerate_faces():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 0, 0]], dtype=float)
+    cen, nrm, area = face_planes(v, np.array([[0, 1, 2], [0, 1, 3]]))  # the second is a segment
+    assert len(cen) == 1 and np.allclose(nrm[0], [0, 0, 1]) and np.isclose(area[0], 0.5)
+    assert np.allclose(cen[0], [1 / 3, 1 / 3, 0])
+
+
+def test_a_point_near_a_corner_lands_on_it(cube):
+    v, f = cube
+    rng = np.random.default_rng(0)
+    corner = np.array([0.5, 0.5, 0.5])
+    pts = corner + rng.uniform(-0.04, 0.0, (20, 3))  # inside the box, at most 0.07 from the corner
+    out = snap_to_features(pts, v, f, radius=0.08)
+    assert np.abs(out - corner).max() < 1e-6
+    # plain nearest-vertex snapping without it misses the corner
+    assert np.linalg.norm(v[snap_to_vertices(pts, v)] - corner, axis=1).max() > 0.01
+    assert np.linalg.norm(v[snap_to_vertices(out, v)] - corner, axis=1).max() < 1e-9
+
+
+def test_a_point_near_a_crease_moves_onto_it_and_not_along_it(cube):
+    v, f = cube
+    p = np.array([[0.47, 0.1, 0.46]])  # near the crease x = z = 0.5, mid-way along y
+    out = snap_to_features(p, v, f, radius=0.08)[0]
+    assert np.allclose(out[[0, 2]], 0.5, atol=1e-6), out
+    assert abs(out[1] - 0.1) < 1e-6
+
+
+def test_a_point_over_a_flat_patch_is_only_projected(cube):
+    v, f = cube
+    p = np.array([[0.1, -0.2, 0.53]])  # 0.03 above the face z = 0.5, far from its edges
+    out = snap_to_features(p, v, f, radius=0.08)[0]
+    assert np.allclose(out, [0.1, -0.2, 0.5], atol=1e-9)
+
+
+def test_far_points_and_long_moves_stay_put(cube):
+    v, f = cube
+    far = np.array([[3.0, 3.0, 3.0]])  # no face within the radius
+    assert np.array_equal(snap_to_features(far, v, f, radius=0.08), far)
+    # a plane 0.1 away lies within a 0.2 radius, but a corner 0.5 away would be a move > radius:
+    # the point may reach the plane, never farther than the radius from where it started
+    p = np.array([[0.0, 0.0, 0.4]])
+    out = snap_to_features(p, v, f, radius=0.2)
+    assert np.linalg.norm(out - p) <= 0.2 + 1e-12
+    assert len(snap_to_features(np.zeros((0, 3)), v, f, radius=0.1)) == 0
+
+
+def test_bad_inputs_are_refused(cube):
+    v, f = cube
+    p = np.zeros((1, 3))
+    with pytest.raises(PdtError, match="faces"):
+        snap_to_features(p, v, np.zeros((0, 3), dtype=int), radius=0.1)
+    with pytest.raises(PdtError, match="radius"):
+        snap_to_features(p, v, f, radius=0.0)
+    with pytest.raises(PdtError, match="finite"):
+        snap_to_features(np.full((1, 3), np.nan), v, f, radius=0.1)
+    with pytest.raises(PdtError, match="degenerate"):
+        snap_to_features(p, np.zeros((3, 3)), np.array([[0, 1, 2]]), radius=0.1)
+
+
+def test_remesh_snaps_predicted_keypoints_but_not_given_ones(cube, monkeypatch):
+    """remesh: predicted keypoints are feature-snapped by default, given ones only on request."""
+    v, f = cube
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    rng = np.random.default_rng(1)
+    off = corners - np.sign(corners) * rng.uniform(0.01, 0.04, corners.shape)  # a few hundredths inside
+    mesh = Mesh(v * 4.0 + 1.0, f)  # not the unit box: the radius is scaled by the extent
+
+    def locked_positions(res):
+        return mesh.vertices[res.locked]
+
+    plain = remesh(mesh, keypoints=off * 4.0 + 1.0)
+    assert np.linalg.norm(locked_positions(plain)[:, None] - (corners * 4 + 1)[None], axis=2).min(axis=0).max() > 0.04
+    snapped = remesh(mesh, keypoints=off * 4.0 + 1.0, feature_snap=0.08)
+    got = locked_positions(snapped)
+    assert len(got) == 8 and np.linalg.norm(got[:, None] - (corners * 4 + 1)[None], axis=2).min(axis=0).max() < 1e-9
+    assert np.allclose(snapped.keypoints, off * 4.0 + 1.0), "the result keeps the keypoints as given"
+    assert len(snapped.mesh.vertices) == 8  # the box itself
+    with pytest.raises(PdtError, match="feature_snap"):
+        remesh(mesh, keypoints=off, feature_snap=-1.0)
+
+    # predicted keypoints (a stand-in for pdt.sample) are snapped without asking
+    import pdt.api
+
+    class Structure:
+        structure, notes = off * 4.0 + 1.0, []
+
+    monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: Structure())
+    predicted = remesh(mesh, model=object())
+    assert np.array_equal(np.sort(predicted.locked), np.sort(snapped.locked))
