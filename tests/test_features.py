@@ -107,3 +107,31 @@ def test_remesh_snaps_predicted_keypoints_but_not_given_ones(cube, monkeypatch):
     monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: Structure())
     predicted = remesh(mesh, model=object())
     assert np.array_equal(np.sort(predicted.locked), np.sort(snapped.locked))
+
+
+def test_cli_feature_snap(cube, tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from pdt.geometry.io import load_mesh, save_mesh, save_points_ply
+
+    v, f = cube
+    save_mesh(tmp_path / "cube.obj", Mesh(v, f))
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    save_points_ply(tmp_path / "kp.ply", corners * 0.94)  # 0.03 inside along each axis
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "pdt.cli", "remesh", str(tmp_path / "cube.obj"), "--keypoints",
+                               str(tmp_path / "kp.ply"), "--quiet", *args], capture_output=True, text=True, env=env,
+                              timeout=300)
+
+    r = run("-o", str(tmp_path / "low.obj"), "--feature-snap", "0.08")
+    assert r.returncode == 0, r.stderr
+    low = load_mesh(tmp_path / "low.obj", require_faces=True)
+    assert len(low.vertices) == 8 and np.abs(np.abs(low.vertices) - 0.5).max() < 1e-9
+    r = run("-o", str(tmp_path / "bad.obj"), "--feature-snap", "-1")
+    assert r.returncode != 0 and "feature_snap" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "bad.obj").exists()

@@ -82,7 +82,7 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
     if feature_snap is None:
         feature_snap = FEATURE_SNAP if model is not None and given is None else 0.0
     if feature_snap < 0 or not np.isfinite(feature_snap):
-        raise PdtError(f"feature_snap must be a radius >= 0, got {feature_snap}")
+        raise PdtError(f"feature_snap (--feature-snap) must be a radius >= 0, got {feature_snap}")
     moved = keypoints
     if feature_snap > 0:
         extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())

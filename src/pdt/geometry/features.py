@@ -82,11 +82,14 @@ def _solve_step(x: np.ndarray, start: np.ndarray, tree: cKDTree, cen, nrm, area,
     w = area[idx] * np.exp(-d2 / (2.0 * (falloff * r) ** 2))
     n = nrm[idx]
     offset = (n * cen[idx]).sum(axis=1)  # plane: n . y = offset
-    A = np.zeros((len(x), 3, 3))
-    b = np.zeros((len(x), 3))
-    np.add.at(A, owner, w[:, None, None] * n[:, :, None] * n[:, None, :])
+    k = len(x)
+    A = np.empty((k, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            A[:, i, j] = A[:, j, i] = np.bincount(owner, w * n[:, i] * n[:, j], minlength=k)
     # residual form around the current estimate: A dx = sum w n (offset - n . x)
-    np.add.at(b, owner, (w * (offset - (n * x[owner]).sum(axis=1)))[:, None] * n)
+    res = w * (offset - (n * x[owner]).sum(axis=1))
+    b = np.stack([np.bincount(owner, res * n[:, i], minlength=k) for i in range(3)], axis=1)
     has = counts > 0
     evals, evecs = np.linalg.eigh(A[has])
     top = evals[:, -1:]
