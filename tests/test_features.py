@@ -77,36 +77,49 @@ def test_bad_inputs_are_refused(cube):
         snap_to_features(p, np.zeros((3, 3)), np.array([[0, 1, 2]]), radius=0.1)
 
 
-def test_remesh_snaps_predicted_keypoints_but_not_given_ones(cube, monkeypatch):
-    """remesh: predicted keypoints are feature-snapped by default, given ones only on request."""
+def test_remesh_snaps_given_keypoints_only_on_request(cube):
     v, f = cube
     corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
     rng = np.random.default_rng(1)
     off = corners - np.sign(corners) * rng.uniform(0.01, 0.04, corners.shape)  # a few hundredths inside
     mesh = Mesh(v * 4.0 + 1.0, f)  # not the unit box: the radius is scaled by the extent
 
-    def locked_positions(res):
-        return mesh.vertices[res.locked]
+    def worst(res):  # the largest distance from a corner to the nearest locked vertex
+        return np.linalg.norm(mesh.vertices[res.locked][:, None] - (corners * 4 + 1)[None], axis=2).min(axis=0).max()
 
     plain = remesh(mesh, keypoints=off * 4.0 + 1.0)
-    assert np.linalg.norm(locked_positions(plain)[:, None] - (corners * 4 + 1)[None], axis=2).min(axis=0).max() > 0.04
+    assert worst(plain) > 0.04 and np.allclose(plain.keypoints, off * 4.0 + 1.0)
     snapped = remesh(mesh, keypoints=off * 4.0 + 1.0, feature_snap=0.08)
-    got = locked_positions(snapped)
-    assert len(got) == 8 and np.linalg.norm(got[:, None] - (corners * 4 + 1)[None], axis=2).min(axis=0).max() < 1e-9
-    assert np.allclose(snapped.keypoints, off * 4.0 + 1.0), "the result keeps the keypoints as given"
+    assert len(snapped.locked) == 8 and worst(snapped) < 1e-9
+    assert np.abs(np.abs(snapped.keypoints - 1.0) - 2.0).max() < 1e-6, "the result holds the snapped keypoints"
     assert len(snapped.mesh.vertices) == 8  # the box itself
     with pytest.raises(PdtError, match="feature_snap"):
         remesh(mesh, keypoints=off, feature_snap=-1.0)
 
-    # predicted keypoints (a stand-in for pdt.sample) are snapped without asking
+
+def test_remesh_snaps_predicted_points_before_clustering(cube, monkeypatch):
+    """Predicted points a few hundredths off a corner are too far apart to cluster at the
+    threshold; snapped onto the corner they coincide, and each corner becomes one keypoint."""
+    from types import SimpleNamespace
+
     import pdt.api
+    from pdt.geometry.normalize import fit_unit_box
 
-    class Structure:
-        structure, notes = off * 4.0 + 1.0, []
-
-    monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: Structure())
-    predicted = remesh(mesh, model=object())
-    assert np.array_equal(np.sort(predicted.locked), np.sort(snapped.locked))
+    v, f = cube
+    mesh = Mesh(v * 4.0 + 1.0, f)
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    rng = np.random.default_rng(2)
+    unit = np.repeat(corners, 5, axis=0) - np.sign(np.repeat(corners, 5, axis=0)) * rng.uniform(0.0, 0.04, (40, 3))
+    norm = fit_unit_box(mesh.vertices)
+    stand_in = SimpleNamespace(points=norm.undo(unit), structure=norm.undo(unit[:3]), notes=[], normalization=norm)
+    monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: stand_in)
+    model = SimpleNamespace(config=SimpleNamespace(sample=SimpleNamespace(threshold=0.015, min_cluster=3)))
+    res = remesh(mesh, model=model)
+    assert len(res.keypoints) == 8 and len(res.locked) == 8
+    assert np.abs(np.abs(res.keypoints - 1.0) - 2.0).max() < 1e-6
+    assert len(res.mesh.vertices) == 8
+    off = remesh(mesh, model=model, feature_snap=0.0)  # without it: the sampler's own clusters
+    assert np.allclose(off.keypoints, stand_in.structure)
 
 
 def test_cli_feature_snap(cube, tmp_path):

@@ -1,11 +1,14 @@
 """Remeshing (paper 5.1): dense mesh -> PDT keypoints -> snapped, locked vertices -> constrained QEM.
 
-Predicted keypoints are first moved onto the nearest sharp feature of the input (corner or crease:
-`pdt.geometry.features.snap_to_features`, radius `feature_snap` of the unit box), since a small
-model places them a few hundredths off. Then they are snapped to their nearest input vertices
-(deduplicated); those vertices
-are locked and QEM collapses every other vertex, so the output's vertices are a subset of the
-input's and its faces follow the input surface. Everything is in the input's own coordinates.
+A small model leaves its transformed points a few hundredths of the unit box off the corners and
+creases they head for. So, before clustering, every transformed point is moved onto the nearest
+sharp feature of the input within `feature_snap` (`pdt.geometry.features.snap_to_features`):
+points that head for the same corner then coincide, and clustering with the checkpoint's threshold
+and minimum size turns them into one keypoint on the corner. Given keypoints are taken as exact
+(no feature snapping unless asked for). The keypoints are then snapped to their nearest input
+vertices (deduplicated); those vertices are locked and QEM collapses every other vertex, so the
+output's vertices are a subset of the input's and its faces follow the input surface. Everything
+is in the input's own coordinates.
 
 Vertices at exactly the same position are welded first: STL files store a triangle soup, and
 GLB/glTF (and many OBJ exporters) split vertices along texture and normal seams. Unwelded, QEM
@@ -28,7 +31,7 @@ from pdt.geometry.weld import weld
 @dataclass
 class RemeshResult:
     mesh: Mesh | None  # the low-poly mesh (None for a point-cloud input)
-    keypoints: np.ndarray  # (K, 3) predicted (or given) keypoints, input coordinates, before feature snapping
+    keypoints: np.ndarray  # (K, 3) the keypoints that were snapped to vertices, input coordinates
     locked: np.ndarray  # (L,) input vertex indices the keypoints snapped to (deduplicated; the first
     # of each set of coincident input vertices)
     notes: list[str] = field(default_factory=list)
@@ -51,23 +54,36 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
            progress: bool = False) -> RemeshResult:
     """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3).
 
-    feature_snap: the radius, in the input's unit-box frame, within which keypoints are moved onto
-    the nearest corner or crease of the input before they are snapped to its vertices; 0 turns it
-    off. None: FEATURE_SNAP for predicted keypoints, 0 for given ones (taken as exact)."""
-    given = keypoints
+    feature_snap: a radius in the input's unit-box frame; points are moved onto the nearest corner
+    or crease of the input within it (predicted: every transformed point, before clustering; given:
+    the keypoints), then snapped to its vertices; 0 turns it off. None: FEATURE_SNAP for predicted
+    keypoints, 0 for given ones (taken as exact)."""
+    if feature_snap is None:
+        feature_snap = FEATURE_SNAP if keypoints is None else 0.0
+    if not (feature_snap >= 0 and np.isfinite(feature_snap)):
+        raise PdtError(f"feature_snap (--feature-snap) must be a radius >= 0, got {feature_snap}")
+    has_faces = mesh.faces is not None and len(mesh.faces) > 0
     if keypoints is None:
         if model is None:
             raise PdtError("remeshing needs a checkpoint (--checkpoint) or keypoints (--keypoints)")
         from pdt.api import sample
+        from pdt.geometry.clustering import cluster
 
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", threshold=threshold,
                      min_cluster=min_cluster, seed=seed, progress=progress)
         keypoints, notes = res.structure, list(res.notes)
+        if feature_snap > 0 and has_faces:  # in the unit-box frame, where the threshold is
+            sc, norm = model.config.sample, res.normalization
+            moved = snap_to_features(norm.apply(res.points), norm.apply(mesh.vertices), mesh.faces, feature_snap)
+            keypoints = norm.undo(cluster(moved, threshold or sc.threshold, min_cluster or sc.min_cluster).centroids)
     else:
         keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
         notes = []
         if not np.all(np.isfinite(keypoints)):
             raise PdtError("keypoints must be finite")
+        if feature_snap > 0 and has_faces:
+            extent = float(np.ptp(mesh.vertices, axis=0).max())
+            keypoints = snap_to_features(keypoints, mesh.vertices, mesh.faces, feature_snap * extent)
     if mesh.faces is None or len(mesh.faces) == 0:
         return RemeshResult(None, keypoints, np.zeros(0, dtype=np.int64),
                             notes + ["the input is a point cloud: remeshing needs faces; only keypoints were predicted"])
@@ -79,15 +95,7 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
                      "(triangle soup or texture/normal seams)")
     if len(faces) == 0:
         raise PdtError("every face is degenerate (repeated vertices): nothing to remesh")
-    if feature_snap is None:
-        feature_snap = FEATURE_SNAP if model is not None and given is None else 0.0
-    if feature_snap < 0 or not np.isfinite(feature_snap):
-        raise PdtError(f"feature_snap (--feature-snap) must be a radius >= 0, got {feature_snap}")
-    moved = keypoints
-    if feature_snap > 0:
-        extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
-        moved = snap_to_features(keypoints, vertices, faces, feature_snap * extent)
-    locked = snap_to_vertices(moved, vertices)
+    locked = snap_to_vertices(keypoints, vertices)
     q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
     extra = len(q.vertices) - len(q.locked)
     if extra:

@@ -209,11 +209,17 @@ def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str, model=None) ->
     head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
     body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
     threshold, min_cluster = clustering_options(model, o)
+    from pdt.apps.remesh import FEATURE_SNAP
+
+    snap = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
+    snapping = (f"pdt's keypoints are moved onto the nearest corner or crease of the input within {snap:g} before "
+                "they are snapped to its vertices. " if snap > 0 else "pdt's keypoints are snapped to the nearest "
+                "input vertices without feature snapping. ") if "pdt" in means else ""
     oracle = (f"oracle: PDT's pipeline with a perfect denoiser (each of the {o.num_points} reference points moved "
               f"to its nearest artist vertex, clustered at threshold {threshold:g} with at least {min_cluster} "
               f"points, snapped, constrained QEM). " if "oracle" in means else "")
     return (f"# Remeshing evaluation ({n} shapes)\n\nConventions: {CONVENTIONS} Inputs: artist meshes densified "
             f"at resolution {o.resolution} (winding number + marching cubes); {o.samples} surface samples per "
             f"mesh; artist recall/precision at {o.tolerance}. Baselines get PDT's face count per shape (the "
-            f"oracle's without PDT, the artist's without either). {oracle}Per-shape values: {csv_name}.\n\n"
+            f"oracle's without PDT, the artist's without either). {snapping}{oracle}Per-shape values: {csv_name}.\n\n"
             + head + body)
