@@ -11,7 +11,10 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from pdt.apps.remesh import remesh, snap_to_vertices
+from pdt.errors import PdtError
+import pdt.api as pdt_api
 from pdt.geometry.io import load_mesh, load_points_ply
+
 
 SRC = Path(__file__).parents[1] / "src"
 LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
@@ -100,10 +103,8 @@ def test_cli_point_cloud_and_bad_output(trained_tiny, tmp_path):
     assert (tmp_path / "o.keypoints.ply").exists() and not (tmp_path / "o.obj").exists()
     r = pdt("remesh", cloud, "-o", tmp_path / "o.txt")
     assert r.returncode == 1 and ".obj, .ply or .glb" in r.stderr
-    m = tmp_path / "m.obj"
-    trimesh.creation.box().export(m)
-    r = pdt("remesh", m, "-o", tmp_path / "x.obj")
-    assert r.returncode == 1 and "needs a checkpoint" in r.stderr
+    with pytest.raises(PdtError, match="needs a checkpoint"):  # the API has no default model
+        remesh(load_mesh(cloud), model=None)
 
 
 def test_cli_evaluate_remesh(trained_tiny, tmp_path):
@@ -168,3 +169,35 @@ def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
     assert len(oracle) == 2 and all(qem_f[s] <= int(oracle[s]["F"]) for s in oracle), "QEM gets the oracle's face count"
     # its vertices are input vertices snapped from artist vertices: most lie on one
     assert all(float(r["artist_precision"]) >= 0.9 and float(r["artist_recall"]) >= 0.8 for r in oracle.values()), oracle
+
+
+def test_builtin_checkpoint_remeshes_a_held_out_mesh(tmp_path):
+    """`pdt remesh` without --checkpoint uses the shipped model. It was trained without the test
+    split; on a held-out shipped mesh, densified, it must recover artist vertices and beat the
+    same pipeline with keypoints drawn at random on the surface."""
+    from pdt.checkpoints import builtin_checkpoint
+    from pdt.data.artist import find_meshes, load_artist_mesh, split_by_file
+    from pdt.evaluation.metrics import keypoint_recovery
+    from pdt.geometry.densify import densify
+    from pdt.geometry.io import Mesh, save_mesh
+
+    if not LOWPOLY.is_dir():
+        pytest.skip(f"shipped data not found at {LOWPOLY}")
+    ckpt = builtin_checkpoint("remesh")
+    model = pdt_api.load(ckpt)
+    assert model.config.sample.steps == 100 and model.step > 0
+    test = split_by_file(find_meshes(LOWPOLY), seed=0, test_fraction=0.1, root=LOWPOLY)["test"]
+    shape = load_artist_mesh(next(p for p in test if p.name == "benchCushion.glb"))
+    dense = Mesh(*densify(shape.vertices, shape.faces, resolution=64))
+    path = tmp_path / "dense.obj"
+    save_mesh(path, dense)
+    r = pdt("remesh", path, "-o", tmp_path / "low.obj")  # no --checkpoint
+    assert r.returncode == 0, r.stderr
+    assert "built-in" in r.stderr
+    low = load_mesh(tmp_path / "low.obj", require_faces=True)
+    assert _subset(low.vertices, dense.vertices, 1e-6)
+    got = keypoint_recovery(low.vertices, shape.targets, 0.02)
+    rng = np.random.default_rng(0)
+    chance = remesh(dense, keypoints=dense.vertices[rng.choice(len(dense.vertices), len(low.vertices), replace=False)])
+    base = keypoint_recovery(chance.mesh.vertices, shape.targets, 0.02)
+    assert got["recall"] >= 0.5 and got["recall"] > 2 * base["recall"], (got, base)

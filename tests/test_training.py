@@ -173,3 +173,31 @@ def test_training_sources(tmp_path):
     t.fit()
     with pytest.raises(PdtError, match="needs data.path"):
         load_config("tiny", ["data.source=meshes"])
+
+
+def test_export_keeps_the_ema_weights_and_refuses_resume(tmp_path):
+    from pdt.checkpoint import export_weights, load_checkpoint
+
+    cfg = load_config("tiny", SMALL + ["train.steps=4"])
+    src = Trainer(cfg, tmp_path / "run", progress=False).fit()
+    dst = export_weights(src, tmp_path / "small.safetensors", ["sample.steps=7"])
+    assert dst.stat().st_size < 0.5 * Path(src).stat().st_size
+    cfg2, tensors, state = load_checkpoint(dst)
+    assert state["inference_only"] and state["step"] == 4 and all(k.startswith("ema.") for k in tensors)
+    assert cfg2.sample.steps == 7 and cfg2.model == cfg.model
+    a, b = api.load(src), api.load(dst)
+    x = torch.randn(1, 64, 3)
+    ref, nrm = torch.rand(1, 64, 3) - 0.5, torch.nn.functional.normalize(torch.randn(1, 64, 3), dim=-1)
+    with torch.no_grad():
+        ya = a.denoiser(x, torch.tensor([500]), ref=ref, normals=nrm)
+        yb = b.denoiser(x, torch.tensor([500]), ref=ref, normals=nrm)
+    assert torch.equal(ya, yb)
+    (tmp_path / "resume").mkdir()
+    (tmp_path / "resume" / "checkpoint.safetensors").write_bytes(dst.read_bytes())
+    with pytest.raises(PdtError, match="inference weights only"):
+        Trainer(cfg, tmp_path / "resume", resume=True, progress=False)
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+    r = subprocess.run([sys.executable, "-m", "pdt.cli", "export", str(tmp_path / "nothing.safetensors"), "-o",
+                        str(tmp_path / "x.safetensors")], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode != 0 and "no such file" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x.safetensors").exists()

@@ -39,6 +39,18 @@ def save_checkpoint(path: str | Path, config: Config, tensors: dict[str, torch.T
     return path
 
 
+def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None = None) -> Path:
+    """Write the EMA weights of training checkpoint `src` alone to `dst` (atomic): a quarter of the
+    size, enough for pdt.load and every inference command, not for --resume. `overrides`
+    ("sample.steps=100", ...) change the stored config, e.g. the sampling defaults."""
+    config, tensors, state = load_checkpoint(src)
+    config = config.override(overrides or [])
+    ema = {k: v for k, v in tensors.items() if k.startswith("ema.")}
+    if not ema:
+        raise PdtError(f"checkpoint {src}: holds no EMA weights to export")
+    return save_checkpoint(dst, config, ema, {"step": int(state.get("step", 0)), "inference_only": True})
+
+
 def load_checkpoint(path: str | Path) -> tuple[Config, dict[str, torch.Tensor], dict[str, Any]]:
     """Read a checkpoint: (config, tensors, state). Any problem raises PdtError with one clear line."""
     path = Path(path)

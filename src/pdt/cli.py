@@ -109,7 +109,16 @@ def _remesh(a: argparse.Namespace) -> int:
     keypoints = None
     if a.keypoints:
         keypoints = load_mesh(a.keypoints).vertices if not a.keypoints.endswith(".ply") else load_points_ply(a.keypoints)[0]
-    model = api.load(a.checkpoint, device=a.device) if a.checkpoint and keypoints is None else None
+    model = None
+    if keypoints is None:
+        if not a.checkpoint:
+            from pdt.checkpoints import builtin_checkpoint
+
+            a.checkpoint = builtin_checkpoint("remesh")
+            if not a.quiet:
+                print(f"note: no --checkpoint: using the built-in one ({a.checkpoint.name}; its scores are in the "
+                      "README)", file=sys.stderr)
+        model = api.load(a.checkpoint, device=a.device)
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
                  seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap, progress=not a.quiet)
     for note in res.notes:
@@ -255,6 +264,15 @@ def _view(a: argparse.Namespace) -> int:
     return 0
 
 
+def _export(a: argparse.Namespace) -> int:
+    from pdt.checkpoint import export_weights
+
+    out = export_weights(a.checkpoint, a.out, a.set)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, EMA weights only; from "
+          f"{Path(a.checkpoint).stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 def _render(a: argparse.Namespace) -> int:
     from pdt.viz.render import compare, render
 
@@ -308,11 +326,13 @@ def build_parser() -> argparse.ArgumentParser:
         "collapse every other vertex with QEM. Writes OUT (.obj, .ply or .glb) and OUT's .keypoints.ply."))
     r.add_argument("input")
     r.add_argument("-o", "--out", required=True)
-    r.add_argument("--checkpoint", default=None, help="a remeshing checkpoint (e.g. from pdt train)")
+    r.add_argument("--checkpoint", default=None,
+                   help="a remeshing checkpoint (e.g. from pdt train; default: the built-in one)")
     r.add_argument("--keypoints", default=None, help="use these keypoints (PLY or any point file) instead of PDT")
     r.add_argument("--steps", type=int, default=None)
     r.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
-    r.add_argument("--points", type=int, default=8192, help="reference points N (paper: 8192)")
+    r.add_argument("--points", type=int, default=None,
+                   help="reference points N (default: the checkpoint's training N; paper: 8192)")
     r.add_argument("--target-faces", type=int, default=None, help="stop at this face count")
     r.add_argument("--feature-snap", type=float, default=None, metavar="R",
                    help="move keypoints onto the nearest corner or crease within R (unit box) before snapping "
@@ -364,6 +384,16 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--layout", default="side", choices=["side", "overlay"], help="several meshes: side by side or overlaid")
     v.add_argument("--title", default=None)
     v.set_defaults(fn=_view)
+
+    x = sub.add_parser("export", help="a training checkpoint -> its EMA weights alone (for inference)",
+                       description="Write the EMA weights of a training checkpoint, with its config, to a file a "
+                                   "quarter of the size: enough for sample, remesh, rig, lines and evaluate, not for "
+                                   "--resume.")
+    x.add_argument("checkpoint")
+    x.add_argument("-o", "--out", required=True)
+    x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change the stored config, e.g. sample.steps=100 (the sampling defaults)")
+    x.set_defaults(fn=_export)
 
     rd = sub.add_parser("render", help="static pictures (PNG, trajectory GIF, comparisons)", description=(
         "Draw pdt outputs off-screen with matplotlib: a PNG from a chosen view, a GIF of a recorded trajectory "

@@ -282,6 +282,9 @@ class Trainer:
 
     def load_state(self, path: Path) -> None:
         cfg, tensors, state = load_checkpoint(path)
+        if state.get("inference_only"):
+            raise PdtError(f"--resume: checkpoint {path} holds inference weights only (pdt export); resume from "
+                           "the training checkpoint it was exported from")
         if cfg.model != self.cfg.model or cfg.diffusion != self.cfg.diffusion:
             raise PdtError(f"--resume: checkpoint {path} was trained with another model or diffusion config "
                            f"(preset {cfg.preset!r}); use the same config to resume")

@@ -48,7 +48,7 @@ def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     return np.unique(idx).astype(np.int64)
 
 
-def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int = 8192,
+def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int | None = None,
            steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None,
            seed: int = 0, target_faces: int | None = None, feature_snap: float | None = None,
            progress: bool = False) -> RemeshResult:
