@@ -148,3 +148,15 @@ def test_cli_feature_snap(cube, tmp_path):
     r = run("-o", str(tmp_path / "bad.obj"), "--feature-snap", "-1")
     assert r.returncode != 0 and "feature_snap" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "bad.obj").exists()
+
+
+def test_refsnap_keypoints_find_the_corners_of_a_box(cube):
+    """The no-network control of the evaluation: reference points snapped and clustered."""
+    from pdt.evaluation.remesh_eval import EvalOptions, refsnap_keypoints
+
+    v, f = cube
+    kp = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048))
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    assert np.linalg.norm(kp[:, None] - corners[None], axis=2).min(axis=0).max() < 1e-6
+    off = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048, feature_snap=0.0))
+    assert len(off) == 0 or np.linalg.norm(off[:, None] - corners[None], axis=2).min(axis=0).max() > 1e-3

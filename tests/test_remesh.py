@@ -158,11 +158,12 @@ def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
         pytest.skip(f"shipped data not found at {LOWPOLY}")
     report = tmp_path / "oracle.md"
     r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--baseline", "oracle",
-            "--baseline", "qem", "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015",
+            "--baseline", "qem", "--baseline", "refsnap", "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015",
             "-o", report, "--quiet")
     assert r.returncode == 0, r.stderr
     text = report.read_text()
     assert "| oracle |" in text and "perfect denoiser" in text and "at least 3 points" in text
+    assert "| refsnap |" in text
     rows = list(csv.DictReader(open(report.with_suffix(".csv"))))
     oracle = {r["shape"]: r for r in rows if r["method"] == "oracle"}
     qem_f = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "qem"}

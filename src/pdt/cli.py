@@ -415,9 +415,11 @@ def build_parser() -> argparse.ArgumentParser:
         "a Table-1-like markdown report with a per-shape CSV beside it."))
     er.add_argument("--data", required=True, help="folder of artist meshes, a list file, or one mesh")
     er.add_argument("--checkpoint", default=None)
-    er.add_argument("--baseline", action="append", choices=["qem", "isotropic", "voxel", "cvt", "artist", "oracle"],
+    er.add_argument("--baseline", action="append",
+                    choices=["qem", "isotropic", "voxel", "cvt", "artist", "oracle", "refsnap"],
                     help="baselines to run (repeatable; default: qem, isotropic, voxel, artist; cvt needs the cvt "
-                         "extra; oracle is PDT's pipeline with a perfect denoiser: the ceiling of what follows it)")
+                         "extra; oracle is PDT's pipeline with a perfect denoiser: the ceiling of what follows it; "
+                         "refsnap is the pipeline with no network: the reference points feature-snapped)")
     er.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
     er.add_argument("--limit", type=int, default=0, help="evaluate only the first K meshes")
     er.add_argument("--resolution", type=int, default=128, help="densify resolution of the inputs")

@@ -12,7 +12,9 @@ decimation, as Blender's remesh does: the dense input re-voxelised at a coarse r
 QEM), `cvt` (ACVD's approximate centroidal Voronoi clustering, the `pyacvd` optional extra),
 `artist` (the artist mesh itself: the reference row) and `oracle` (PDT's pipeline with a perfect
 denoiser, see `oracle_keypoints`: the ceiling of the clustering, snapping and constrained QEM that
-follow the network, at the same number of points, threshold and minimum cluster size). Baselines
+follow the network, at the same number of points, threshold and minimum cluster size), and `refsnap`
+(the pipeline with no network: PDT's reference points themselves feature-snapped, clustered and
+remeshed as pdt's transformed points are; what the network adds is pdt's lead over it). Baselines
 that take a size get the face count of PDT's output for that shape, or the oracle's when PDT is not
 run, or the artist's when neither is.
 """
@@ -33,7 +35,7 @@ from pdt.geometry.io import Mesh
 from pdt.geometry.qem import qem
 from pdt.geometry.sampling import sample_surface
 
-BASELINES = ("qem", "isotropic", "voxel", "cvt", "artist", "oracle")
+BASELINES = ("qem", "isotropic", "voxel", "cvt", "artist", "oracle", "refsnap")
 METRICS = ("CD", "MMD", "COV", "1-NNA", "V", "F", "artist_recall", "artist_precision")
 
 
@@ -115,6 +117,21 @@ def oracle_keypoints(dense: Mesh, artist_vertices: np.ndarray, threshold: float,
     return cluster(x0, threshold, min_cluster).centroids
 
 
+def refsnap_keypoints(dense: Mesh, threshold: float, min_cluster: int, o: EvalOptions) -> np.ndarray:
+    """The keypoints of the pipeline without a network: the reference points `pdt.sample` would draw,
+    feature-snapped and clustered exactly as `pdt.remesh` treats the transformed points."""
+    from pdt.apps.remesh import FEATURE_SNAP
+    from pdt.geometry.clustering import cluster
+    from pdt.geometry.features import snap_to_features
+    from pdt.geometry.normalize import fit_unit_box
+
+    norm = fit_unit_box(dense.vertices)
+    radius = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
+    ref = norm.apply(oracle_reference(dense, o.num_points, o.seed))
+    moved = snap_to_features(ref, norm.apply(dense.vertices), dense.faces, radius) if radius > 0 else ref
+    return norm.undo(cluster(moved, threshold, min_cluster).centroids)
+
+
 def oracle_reference(mesh: Mesh, num_points: int, seed: int = 0) -> np.ndarray:
     """The reference points `pdt.sample` draws on `mesh` with this seed (input coordinates)."""
     from pdt.geometry.normalize import fit_unit_box
@@ -150,6 +167,8 @@ def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptio
     if "oracle" in methods:
         kp = oracle_keypoints(dense, artist.vertices, threshold, min_cluster, o.num_points, o.seed)
         outputs["oracle"] = remesh(dense, keypoints=kp).mesh
+    if "refsnap" in methods:
+        outputs["refsnap"] = remesh(dense, keypoints=refsnap_keypoints(dense, threshold, min_cluster, o)).mesh
     target = len(next((outputs[m] for m in ("pdt", "oracle") if m in outputs), artist).faces)
     if "qem" in methods:
         r = qem(dense.vertices, dense.faces, target_faces=target)
