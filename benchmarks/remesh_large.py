@@ -1,7 +1,9 @@
 """Remeshing a 2M-face input: time and peak memory of `pdt.apps.remesh.remesh` from given keypoints
-(the keypoints are the vertices of a coarse sphere; the dense input is a 2M-face UV sphere).
+(the keypoints are the vertices of a coarse sphere; the dense input is a 2M-face UV sphere), and of
+the feature snapping that `pdt remesh` applies to a model's transformed points (--snap-points
+surface samples, as many as the reference points).
 
-    PYTHONPATH=src .venv/bin/python benchmarks/remesh_large.py [--faces 2000000]
+    PYTHONPATH=src .venv/bin/python benchmarks/remesh_large.py [--faces 2000000] [--snap-points 8192]
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from pdt.geometry.io import Mesh  # noqa: E402
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--faces", type=int, default=2_000_000)
+    p.add_argument("--snap-points", type=int, default=8192, help="points to feature-snap (0: skip)")
     a = p.parse_args()
     n = int(np.sqrt(a.faces / 4))  # a UV sphere with count [n, n] has about 4 n^2 faces
     m = trimesh.creation.uv_sphere(radius=0.5, count=[n, n])
@@ -39,6 +42,17 @@ def main() -> None:
     print(f"remesh time {dt:.1f} s; peak RSS {rss1:.2f} GiB (after building the input: {rss0:.2f} GiB)")
     for note in r.notes:
         print(f"note: {note}")
+    if a.snap_points:
+        from pdt.geometry.features import snap_to_features
+        from pdt.geometry.sampling import sample_surface
+
+        pts = sample_surface(dense.vertices, dense.faces, a.snap_points, np.random.default_rng(0))[0]
+        t0 = time.perf_counter()
+        moved = snap_to_features(pts, dense.vertices, dense.faces, 0.08)
+        dt = time.perf_counter() - t0
+        rss2 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+        print(f"feature snapping of {len(pts)} surface points (radius 0.08): {dt:.1f} s; peak RSS {rss2:.2f} GiB; "
+              f"median move {np.median(np.linalg.norm(moved - pts, axis=1)):.2e}")
 
 
 if __name__ == "__main__":

@@ -37,6 +37,17 @@ def test_a_point_near_a_corner_lands_on_it(cube):
     assert np.linalg.norm(v[snap_to_vertices(out, v)] - corner, axis=1).max() < 1e-9
 
 
+def test_large_meshes_are_represented_by_faces_drawn_by_area(cube, monkeypatch):
+    import pdt.geometry.features as features
+
+    v, f = cube
+    corner = np.array([0.5, -0.5, 0.5])
+    pts = corner + np.random.default_rng(3).uniform(-0.04, 0.0, (2500, 3)) * [1, -1, 1]
+    monkeypatch.setattr(features, "CHUNK", 1000)  # several chunks, the same answer
+    out = features.snap_to_features(pts, v, f, radius=0.08, max_faces=3000)  # of 12288
+    assert len(f) > 3000 and np.abs(out - corner).max() < 1e-6
+
+
 def test_a_point_near_a_crease_moves_onto_it_and_not_along_it(cube):
     v, f = cube
     p = np.array([[0.47, 0.1, 0.46]])  # near the crease x = z = 0.5, mid-way along y

@@ -38,13 +38,20 @@ def face_planes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np
     return ((a + b + c)[keep] / 3.0, cross[keep] / norm[keep, None], 0.5 * norm[keep])
 
 
+MAX_FACES = 200_000  # larger meshes are represented by this many faces drawn by area (see snap_to_features)
+CHUNK = 2048  # points solved at once (bounds the gathered face lists)
+
+
 def snap_to_features(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, radius: float,
-                     iterations: int = 3, shrink: float = 0.7, rank_tol: float = 0.02, falloff: float = 0.3) -> np.ndarray:
+                     iterations: int = 3, shrink: float = 0.7, rank_tol: float = 0.02, falloff: float = 0.3,
+                     max_faces: int = MAX_FACES) -> np.ndarray:
     """(K, 3) points -> (K, 3) points moved onto the nearest sharp feature of the mesh (see module).
 
     radius: the first search radius (mesh units), about the expected error of the points.
     Points with no face within the radius stay where they are. The defaults were chosen on the
-    training meshes of the shipped set (README, remeshing). Raises PdtError for a mesh without
+    training meshes of the shipped set (README, remeshing). A mesh with more than `max_faces`
+    faces is represented by `max_faces` faces drawn with probability proportional to area (fixed
+    seed) and weighted equally, which keeps time and memory bounded on multi-million-face inputs. Raises PdtError for a mesh without
     faces or a non-positive radius."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if faces is None or len(faces) == 0:
@@ -60,12 +67,18 @@ def snap_to_features(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     cen, nrm, area = face_planes(vertices, faces)
     if len(cen) == 0:
         raise PdtError("feature snapping: every face is degenerate")
+    if len(cen) > max_faces:  # an unbiased, area-proportional stand-in for the whole surface
+        pick = np.random.default_rng(0).choice(len(cen), max_faces, p=area / area.sum())
+        cen, nrm, area = cen[pick], nrm[pick], np.full(max_faces, area.sum() / max_faces)
     tree = cKDTree(cen)
     out = pts.copy()
-    r = float(radius)
-    for _ in range(iterations):
-        out = _solve_step(out, pts, tree, cen, nrm, area, r, float(radius), rank_tol, falloff)
-        r *= shrink
+    for lo in range(0, len(pts), CHUNK):
+        part, r = pts[lo:lo + CHUNK], float(radius)
+        x = part.copy()
+        for _ in range(iterations):
+            x = _solve_step(x, part, tree, cen, nrm, area, r, float(radius), rank_tol, falloff)
+            r *= shrink
+        out[lo:lo + CHUNK] = x
     return out
 
 
