@@ -227,9 +227,9 @@ def _fmt(k: str, v: float) -> str:
 def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str, model=None) -> str:
     head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
     body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
-    threshold, min_cluster = clustering_options(model, o)
     from pdt.apps.remesh import FEATURE_SNAP
 
+    threshold, min_cluster = clustering_options(model, o)
     snap = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
     snapping = (f"pdt's keypoints are moved onto the nearest corner or crease of the input within {snap:g} before "
                 "they are snapped to its vertices. " if snap > 0 else "pdt's keypoints are snapped to the nearest "

@@ -10,14 +10,14 @@ sense of QEM's quadrics (Garland and Heckbert 1997) and of dual contouring (Ju e
 with a_f the face area, n_f its unit normal, c_f its centroid and w_f a Gaussian falloff (standard
 deviation `falloff` times the radius) of the distance from the current estimate to c_f. The 3 x 3
 system is solved in its eigenbasis with the directions whose eigenvalue is below `rank_tol` of the
-largest dropped (they keep the current coordinate), so a keypoint on a flat patch only moves onto the plane, one near a crease moves onto
-the crease line, and one near a corner moves to the corner (the three planes' intersection, which
-for a rounded corner lies just off the surface). The estimate is re-centred and solved again
-`iterations` times, each with the radius shrunk by `shrink`, which pulls a keypoint between two
-features toward the nearer one. A move longer than `radius` is refused (the keypoint stays): near
+largest dropped (they keep the current coordinate). So a keypoint over a flat patch only moves
+onto the plane, one near a crease moves onto the crease line, and one near a corner moves to the
+corner (the three planes' intersection, which for a rounded corner lies just off the surface).
+The estimate is re-centred and solved again `iterations` times, each with the radius shrunk by
+`shrink`, which pulls a keypoint between two features toward the nearer one. A move longer than `radius` is refused (the keypoint stays): near
 nearly parallel planes the solution is ill-conditioned.
 
-All lengths are in the mesh's own units; `pdt.remesh` passes them in the unit-box frame scaled back.
+All lengths are in the mesh's own units (`pdt.remesh` works in the unit-box frame).
 """
 from __future__ import annotations
 
