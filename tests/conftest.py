@@ -24,7 +24,13 @@ def trained_tiny_precond(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def trained_tiny_bf16(tmp_path_factory):
-    """The same as trained_tiny in bfloat16 autocast (pdt's fused attention backward where it runs)."""
+    """The same as trained_tiny in bfloat16 autocast (pdt's fused attention backward where it runs).
+    Its bar is "as good in the same two minutes", which holds only where bfloat16 is hardware."""
+    from pdt.models.fused_attention import native_bfloat16
+
+    if native_bfloat16() is False:
+        pytest.skip("this CPU has no bfloat16 hardware (AMX or AVX512-BF16): torch emulates it, so a bfloat16 "
+                    "run cannot match float32 in the same time")
     cfg = load_config("tiny", ["train.max_minutes=2", "train.precision=bfloat16"])
     path = api.train(cfg, tmp_path_factory.mktemp("tiny-bf16"), progress=False)
     return path, api.load(path), procedural_shapes(cfg.data.num_shapes, cfg.data.seed)

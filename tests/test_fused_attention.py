@@ -148,3 +148,13 @@ def test_unavailable_kernel_warns_once_or_fails_when_required(monkeypatch):
     with pytest.raises(ValueError, match="auto, on or off"):
         fa.mode()
 
+
+
+def test_native_bfloat16_reads_the_cpu_flags():
+    from pdt.models.fused_attention import native_bfloat16
+
+    assert native_bfloat16("processor : 0\nflags : fpu sse avx2 amx_bf16 amx_tile\n") is True
+    assert native_bfloat16("flags\t\t: fpu avx512f avx512_bf16\nflags : fpu\n") is True
+    assert native_bfloat16("model name : AMD EPYC\nflags : fpu sse avx2 fma\n") is False
+    assert native_bfloat16("no flags line here\n") is None
+    assert native_bfloat16() in (True, False, None)

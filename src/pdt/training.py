@@ -139,6 +139,9 @@ def build_diffusion(cfg: Config) -> Diffusion:
 
 def _prepare_fused_attention(report: bool) -> None:
     """Build pdt's fused bfloat16 attention backward before the first step (once per machine)."""
+    if report and fused_attention.native_bfloat16() is False:
+        print("note: this CPU has no bfloat16 hardware (AMX or AVX512-BF16): torch emulates it, and bfloat16 "
+              "training runs slower than float32 here (train.precision=float32)", file=sys.stderr)
     start = time.perf_counter()
     used = fused_attention.prepare()
     took = time.perf_counter() - start

@@ -61,6 +61,25 @@ def load_extension(verbose: bool = False):
     return _state["ext"]
 
 
+def native_bfloat16(cpuinfo: str | None = None) -> bool | None:
+    """Whether this CPU multiplies bfloat16 in hardware (AMX or AVX512-BF16), read from the flags of
+    /proc/cpuinfo (or the given text); None where that cannot be read. Without it torch emulates
+    bfloat16, and on the 2-core AMD EPYC without AVX-512 that we measured, a bfloat16 training step
+    of `tiny` took 11 times as long as a float32 one."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return None
+    flags = set()
+    for line in cpuinfo.splitlines():
+        if line.startswith("flags"):
+            flags.update(line.split(":", 1)[-1].split())
+    if not flags:
+        return None
+    return bool(flags & {"amx_bf16", "avx512_bf16"})
+
+
 def unavailable_reason() -> str | None:
     return _state["error"]
 
