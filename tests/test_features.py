@@ -9,6 +9,9 @@ from pdt.geometry.features import face_planes, snap_to_features
 from pdt.geometry.io import Mesh
 
 
+CORNERS = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+
+
 @pytest.fixture(scope="module")
 def cube():
     """The box [-0.5, 0.5]^3 subdivided into about 12k triangles (sharp corners and creases)."""
@@ -90,7 +93,7 @@ def test_bad_inputs_are_refused(cube):
 
 def test_remesh_snaps_given_keypoints_only_on_request(cube):
     v, f = cube
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    corners = CORNERS
     rng = np.random.default_rng(1)
     off = corners - np.sign(corners) * rng.uniform(0.01, 0.04, corners.shape)  # a few hundredths inside
     mesh = Mesh(v * 4.0 + 1.0, f)  # not the unit box: the radius is scaled by the extent
@@ -118,7 +121,7 @@ def test_remesh_snaps_predicted_points_before_clustering(cube, monkeypatch):
 
     v, f = cube
     mesh = Mesh(v * 4.0 + 1.0, f)
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    corners = CORNERS
     rng = np.random.default_rng(2)
     unit = np.repeat(corners, 5, axis=0) - np.sign(np.repeat(corners, 5, axis=0)) * rng.uniform(0.0, 0.04, (40, 3))
     norm = fit_unit_box(mesh.vertices)
@@ -143,7 +146,7 @@ def test_cli_feature_snap(cube, tmp_path):
 
     v, f = cube
     save_mesh(tmp_path / "cube.obj", Mesh(v, f))
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    corners = CORNERS
     save_points_ply(tmp_path / "kp.ply", corners * 0.94)  # 0.03 inside along each axis
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
 
@@ -167,7 +170,7 @@ def test_refsnap_keypoints_find_the_corners_of_a_box(cube):
 
     v, f = cube
     kp = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048))
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    corners = CORNERS
     assert np.linalg.norm(kp[:, None] - corners[None], axis=2).min(axis=0).max() < 1e-6
     off = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048, feature_snap=0.0))
     assert len(off) == 0 or np.linalg.norm(off[:, None] - corners[None], axis=2).min(axis=0).max() > 1e-3

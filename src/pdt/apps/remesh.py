@@ -48,6 +48,18 @@ def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     return np.unique(idx).astype(np.int64)
 
 
+def snapped_clusters(points: np.ndarray, mesh: Mesh, norm, radius: float, threshold: float,
+                     min_cluster: int) -> np.ndarray:
+    """Keypoints from transformed points (input coordinates): every point feature-snapped onto `mesh`
+    within `radius`, then clustered, both in the unit-box frame `norm` (where the threshold is)."""
+    from pdt.geometry.clustering import cluster
+
+    unit = norm.apply(points)
+    if radius > 0:
+        unit = snap_to_features(unit, norm.apply(mesh.vertices), mesh.faces, radius)
+    return norm.undo(cluster(unit, threshold, min_cluster).centroids)
+
+
 def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int | None = None,
            steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None,
            seed: int = 0, target_faces: int | None = None, feature_snap: float | None = None,
@@ -67,15 +79,14 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
         if model is None:
             raise PdtError("remeshing needs a checkpoint (--checkpoint) or keypoints (--keypoints)")
         from pdt.api import sample
-        from pdt.geometry.clustering import cluster
 
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", threshold=threshold,
                      min_cluster=min_cluster, seed=seed, progress=progress)
         keypoints, notes = res.structure, list(res.notes)
-        if feature_snap > 0 and has_faces:  # in the unit-box frame, where the threshold is
-            sc, norm = model.config.sample, res.normalization
-            moved = snap_to_features(norm.apply(res.points), norm.apply(mesh.vertices), mesh.faces, feature_snap)
-            keypoints = norm.undo(cluster(moved, threshold or sc.threshold, min_cluster or sc.min_cluster).centroids)
+        if feature_snap > 0 and has_faces:
+            sc = model.config.sample
+            keypoints = snapped_clusters(res.points, mesh, res.normalization, feature_snap,
+                                         threshold or sc.threshold, min_cluster or sc.min_cluster)
     else:
         keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
         notes = []

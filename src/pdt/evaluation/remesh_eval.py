@@ -120,16 +120,12 @@ def oracle_keypoints(dense: Mesh, artist_vertices: np.ndarray, threshold: float,
 def refsnap_keypoints(dense: Mesh, threshold: float, min_cluster: int, o: EvalOptions) -> np.ndarray:
     """The keypoints of the pipeline without a network: the reference points `pdt.sample` would draw,
     feature-snapped and clustered exactly as `pdt.remesh` treats the transformed points."""
-    from pdt.apps.remesh import FEATURE_SNAP
-    from pdt.geometry.clustering import cluster
-    from pdt.geometry.features import snap_to_features
+    from pdt.apps.remesh import FEATURE_SNAP, snapped_clusters
     from pdt.geometry.normalize import fit_unit_box
 
-    norm = fit_unit_box(dense.vertices)
     radius = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
-    ref = norm.apply(oracle_reference(dense, o.num_points, o.seed))
-    moved = snap_to_features(ref, norm.apply(dense.vertices), dense.faces, radius) if radius > 0 else ref
-    return norm.undo(cluster(moved, threshold, min_cluster).centroids)
+    return snapped_clusters(oracle_reference(dense, o.num_points, o.seed), dense, fit_unit_box(dense.vertices),
+                            radius, threshold, min_cluster)
 
 
 def oracle_reference(mesh: Mesh, num_points: int, seed: int = 0) -> np.ndarray:
