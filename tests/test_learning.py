@@ -55,7 +55,7 @@ def test_untrained_network_fails_the_bar(trained):
 
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_ref_precond_recovers_training_shape_vertices(trained_tiny_precond, index):
-    """model.output=ref-precond (with its loss weighting) meets the same bar in the same time."""
+    """model.output=ref-precond (with its loss weighting) meets the same bar in the same 1000 steps."""
     _, model, shapes = trained_tiny_precond
     assert model.config.model.output == "ref-precond"
     shape = shapes[index]
@@ -71,7 +71,7 @@ def test_ref_precond_recovers_training_shape_vertices(trained_tiny_precond, inde
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_bfloat16_training_recovers_training_shape_vertices(trained_tiny_bf16, index):
     """bfloat16 autocast training, through pdt's fused attention backward on CPUs with AMX, meets
-    the same bar (without SGA) in the same time."""
+    the same bar (without SGA) within two minutes."""
     from pathlib import Path
 
     from pdt.models import fused_attention
