@@ -10,8 +10,10 @@ the constrained QEM keeps exactly). Two modes:
   radius against a known error; run it on training meshes);
 - `--checkpoint CKPT`: for each `--min-cluster`, the checkpoint's transformed points and, as the
   no-network control, PDT's reference points themselves, each feature-snapped at `--radius` and
-  clustered at the checkpoint's threshold. Where pdt leads the reference points, the network adds
-  something beyond the geometry.
+  clustered at the checkpoint's threshold, with all keypoints and with only those at corners of the
+  input (`feature_rank` 3, what `pdt remesh` keeps). Where pdt leads the reference points, the
+  network adds something beyond the geometry. Also: the share of the artist vertices themselves
+  that lie at corners of the densified mesh.
 
 Run from the repository root:
   PYTHONPATH=src .venv/bin/python benchmarks/feature_snap.py LIST.txt --noise 0 0.04 0.06
@@ -35,7 +37,7 @@ from pdt.evaluation.remesh_eval import oracle_reference  # noqa: E402
 from pdt.errors import PdtError  # noqa: E402
 from pdt.geometry.clustering import cluster  # noqa: E402
 from pdt.geometry.densify import densify  # noqa: E402
-from pdt.geometry.features import snap_to_features  # noqa: E402
+from pdt.geometry.features import feature_rank, snap_to_features  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 
@@ -86,23 +88,29 @@ def main() -> None:
                     moved = snap_to_features(kp, d.vertices, d.faces, r)
                     rows.setdefault(f"noise {sigma:g}, radius {r:g}", []).append(score(moved, d, gt, a.tol))
             continue
+        for r in a.radius:
+            rows.setdefault(f"artist vertices at corners (radius {r:g}): share", []).append(
+                (np.mean(feature_rank(gt, d.vertices, d.faces, r) == 3), np.nan, len(gt)))
         tr = pdt.sample(model, d, num_points=a.points, steps=a.steps, seed=a.seed)
         ref = oracle_reference(d, a.points, a.seed)
         th = model.config.sample.threshold
         for r in a.radius:
             sp, sr = (snap_to_features(x, d.vertices, d.faces, r) for x in (tr.points, ref))
             for m in a.min_cluster:
-                rows.setdefault(f"pdt, radius {r:g}, min-cluster {m}", []).append(
-                    score(cluster(sp, th, m).centroids, d, gt, a.tol))
-                rows.setdefault(f"reference points, radius {r:g}, min-cluster {m}", []).append(
-                    score(cluster(sr, th, m).centroids, d, gt, a.tol))
+                for name, snapped in (("pdt", sp), ("reference points", sr)):
+                    kp = cluster(snapped, th, m).centroids
+                    rows.setdefault(f"{name}, radius {r:g}, min-cluster {m}", []).append(score(kp, d, gt, a.tol))
+                    corner = feature_rank(kp, d.vertices, d.faces, r) == 3
+                    rows.setdefault(f"{name}, radius {r:g}, min-cluster {m}, corners only", []).append(
+                        score(kp[corner], d, gt, a.tol))
         for m in a.min_cluster:
             rows.setdefault(f"pdt, no snapping, min-cluster {m}", []).append(
                 score(cluster(tr.points, th, m).centroids, d, gt, a.tol))
     print("\n| keypoints | recall | precision | locked vertices |\n|---|---|---|---|")
     for name, vals in rows.items():
         m = np.mean(vals, axis=0)
-        print(f"| {name} | {m[0]:.3f} | {m[1]:.3f} | {m[2]:.0f} |")
+        prec = f"{m[1]:.3f}" if np.isfinite(m[1]) else "-"
+        print(f"| {name} | {m[0]:.3f} | {prec} | {m[2]:.0f} |")
 
 
 if __name__ == "__main__":

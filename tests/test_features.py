@@ -5,7 +5,7 @@ import trimesh
 
 from pdt.apps.remesh import remesh, snap_to_vertices
 from pdt.errors import PdtError
-from pdt.geometry.features import face_planes, snap_to_features
+from pdt.geometry.features import face_planes, feature_rank, snap_to_features
 from pdt.geometry.io import Mesh
 
 
@@ -38,6 +38,19 @@ def test_a_point_near_a_corner_lands_on_it(cube):
     # plain nearest-vertex snapping without it misses the corner
     assert np.linalg.norm(v[snap_to_vertices(pts, v)] - corner, axis=1).max() > 0.01
     assert np.linalg.norm(v[snap_to_vertices(out, v)] - corner, axis=1).max() < 1e-9
+
+
+def test_feature_rank_tells_corners_creases_flats_and_far_points_apart(cube):
+    v, f = cube
+    pts = np.array([[0.5, 0.5, 0.5], [0.5, 0.1, 0.5], [0.5, 0.1, 0.2], [3.0, 3.0, 3.0], [-0.49, -0.48, 0.5]])
+    assert feature_rank(pts, v, f, 0.08).tolist() == [3, 2, 1, 0, 3]
+    assert feature_rank(pts, v, f, 0.08, max_faces=3000).tolist() == [3, 2, 1, 0, 3]
+    assert feature_rank(np.zeros((0, 3)), v, f, 0.08).shape == (0,)
+    ball = trimesh.creation.icosphere(5, radius=0.5)  # smooth: one plane direction at this scale
+    on = np.asarray(ball.vertices[::50])
+    assert (feature_rank(on, np.asarray(ball.vertices), np.asarray(ball.faces), 0.08) == 1).all()
+    with pytest.raises(PdtError):
+        feature_rank(pts, v, np.zeros((0, 3), dtype=np.int64), 0.08)
 
 
 def test_large_meshes_are_represented_by_faces_drawn_by_area(cube, monkeypatch):
@@ -111,12 +124,23 @@ def test_remesh_snaps_given_keypoints_only_on_request(cube):
         remesh(mesh, keypoints=off, feature_snap=-1.0)
 
 
-def test_remesh_snaps_predicted_points_before_clustering(cube, monkeypatch):
-    """Predicted points a few hundredths off a corner are too far apart to cluster at the
-    threshold; snapped onto the corner they coincide, and each corner becomes one keypoint."""
+def _stand_in_model(monkeypatch, mesh, unit_points):
+    """pdt.api.sample replaced by one that returns these transformed points (unit-box frame)."""
     from types import SimpleNamespace
 
     import pdt.api
+    from pdt.geometry.normalize import fit_unit_box
+
+    norm = fit_unit_box(mesh.vertices)
+    stand_in = SimpleNamespace(points=norm.undo(unit_points), structure=norm.undo(unit_points[:3]), notes=[],
+                               normalization=norm)
+    monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: stand_in)
+    return SimpleNamespace(config=SimpleNamespace(sample=SimpleNamespace(threshold=0.015, min_cluster=3)))
+
+
+def test_remesh_snaps_predicted_points_before_clustering(cube, monkeypatch):
+    """Predicted points a few hundredths off a corner are too far apart to cluster at the
+    threshold; snapped onto the corner they coincide, and each corner becomes one keypoint."""
     from pdt.geometry.normalize import fit_unit_box
 
     v, f = cube
@@ -124,16 +148,40 @@ def test_remesh_snaps_predicted_points_before_clustering(cube, monkeypatch):
     corners = CORNERS
     rng = np.random.default_rng(2)
     unit = np.repeat(corners, 5, axis=0) - np.sign(np.repeat(corners, 5, axis=0)) * rng.uniform(0.0, 0.04, (40, 3))
-    norm = fit_unit_box(mesh.vertices)
-    stand_in = SimpleNamespace(points=norm.undo(unit), structure=norm.undo(unit[:3]), notes=[], normalization=norm)
-    monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: stand_in)
-    model = SimpleNamespace(config=SimpleNamespace(sample=SimpleNamespace(threshold=0.015, min_cluster=3)))
+    model = _stand_in_model(monkeypatch, mesh, unit)
+    stand_in_structure = fit_unit_box(mesh.vertices).undo(unit[:3])
     res = remesh(mesh, model=model)
     assert len(res.keypoints) == 8 and len(res.locked) == 8
     assert np.abs(np.abs(res.keypoints - 1.0) - 2.0).max() < 1e-6
     assert len(res.mesh.vertices) == 8
     off = remesh(mesh, model=model, feature_snap=0.0)  # without it: the sampler's own clusters
-    assert np.allclose(off.keypoints, stand_in.structure)
+    assert np.allclose(off.keypoints, stand_in_structure)
+
+
+def test_remesh_keeps_only_the_keypoints_at_corners(cube, monkeypatch):
+    """Clumps at the 8 corners, one in the middle of a face and one mid-way along a crease: the
+    last two would only add vertices to the box, and are dropped unless every keypoint is asked for."""
+    v, f = cube
+    mesh = Mesh(v * 4.0 + 1.0, f)
+    rng = np.random.default_rng(5)
+    spots = np.vstack([CORNERS, [[0.5, 0.1, 0.2], [0.5, 0.1, 0.5]]])
+    unit = np.repeat(spots, 5, axis=0) + rng.normal(0.0, 0.002, (50, 3))
+    model = _stand_in_model(monkeypatch, mesh, unit)
+    res = remesh(mesh, model=model)
+    assert len(res.keypoints) == 8 and np.abs(np.abs(res.keypoints - 1.0) - 2.0).max() < 1e-6
+    assert len(res.mesh.vertices) == 8 and any("8 of 10 keypoints" in n for n in res.notes), res.notes
+    every = remesh(mesh, model=model, corners=False)
+    assert len(every.keypoints) == 10 and len(every.mesh.vertices) == 10
+
+
+def test_a_smooth_input_keeps_every_keypoint(monkeypatch):
+    ball = trimesh.creation.icosphere(5, radius=0.5)
+    mesh = Mesh(np.asarray(ball.vertices), np.asarray(ball.faces))
+    spots = np.asarray(ball.vertices[::400])
+    unit = np.repeat(spots, 5, axis=0) + np.random.default_rng(6).normal(0.0, 0.002, (5 * len(spots), 3))
+    res = remesh(mesh, model=_stand_in_model(monkeypatch, mesh, unit))
+    assert len(res.keypoints) == len(spots) >= 20
+    assert any("looks smooth" in n for n in res.notes), res.notes
 
 
 def test_cli_feature_snap(cube, tmp_path):
@@ -171,6 +219,6 @@ def test_refsnap_keypoints_find_the_corners_of_a_box(cube):
     v, f = cube
     kp = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048))
     corners = CORNERS
-    assert np.linalg.norm(kp[:, None] - corners[None], axis=2).min(axis=0).max() < 1e-6
+    assert len(kp) == 8 and np.linalg.norm(kp[:, None] - corners[None], axis=2).min(axis=0).max() < 1e-6
     off = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048, feature_snap=0.0))
     assert len(off) == 0 or np.linalg.norm(off[:, None] - corners[None], axis=2).min(axis=0).max() > 1e-3

@@ -201,4 +201,7 @@ def test_builtin_checkpoint_remeshes_a_held_out_mesh(tmp_path):
     rng = np.random.default_rng(0)
     chance = remesh(dense, keypoints=dense.vertices[rng.choice(len(dense.vertices), len(low.vertices), replace=False)])
     base = keypoint_recovery(chance.mesh.vertices, shape.targets, 0.02)
+    print(f"benchCushion: {len(low.vertices)} vertices, {got} against random keypoints {base}")
     assert got["recall"] >= 0.5 and got["recall"] > 2 * base["recall"], (got, base)
+    # only keypoints at corners are kept: most output vertices sit on an artist vertex
+    assert got["precision"] >= 0.5 and got["precision"] > 2 * base["precision"], (got, base)

@@ -120,7 +120,8 @@ def _remesh(a: argparse.Namespace) -> int:
                       "README)", file=sys.stderr)
         model = api.load(a.checkpoint, device=a.device)
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
-                 seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap, progress=not a.quiet)
+                 seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
+                 corners=not a.all_keypoints, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     kp_path = out.with_suffix(".keypoints.ply")
@@ -145,7 +146,8 @@ def _evaluate(a: argparse.Namespace) -> int:
     methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
     model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
     o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed,
-                    threshold=a.threshold, min_cluster=a.min_cluster, feature_snap=a.feature_snap)
+                    threshold=a.threshold, min_cluster=a.min_cluster, feature_snap=a.feature_snap,
+                    corners=not a.all_keypoints)
     report = Path(a.out)
     report.parent.mkdir(parents=True, exist_ok=True)
     means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
@@ -337,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--feature-snap", type=float, default=None, metavar="R",
                    help="move keypoints onto the nearest corner or crease within R (unit box) before snapping "
                         "them to vertices; 0: off (default: 0.08 for predicted keypoints, 0 for --keypoints)")
+    r.add_argument("--all-keypoints", action="store_true",
+                   help="keep every predicted keypoint (default: only those at corners of the input, where it "
+                        "has corners; see the README)")
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     r.add_argument("--quiet", action="store_true")
@@ -431,6 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum cluster size of pdt and oracle (default: the checkpoint's, else 1)")
     er.add_argument("--feature-snap", type=float, default=None, metavar="R",
                     help="pdt's feature snapping radius in the unit box (default 0.08; 0: off; see pdt remesh)")
+    er.add_argument("--all-keypoints", action="store_true",
+                    help="pdt and refsnap keep every keypoint, not only those at corners (see pdt remesh)")
     er.add_argument("--seed", type=int, default=0)
     er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     er.add_argument("--quiet", action="store_true")

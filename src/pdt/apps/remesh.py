@@ -4,7 +4,13 @@ A small model leaves its transformed points a few hundredths of the unit box off
 creases they head for. So, before clustering, every transformed point is moved onto the nearest
 sharp feature of the input within `feature_snap` (`pdt.geometry.features.snap_to_features`):
 points that head for the same corner then coincide, and clustering with the checkpoint's threshold
-and minimum size turns them into one keypoint on the corner. Given keypoints are taken as exact
+and minimum size turns them into one keypoint on the corner. Of these keypoints only those at a
+corner of the input are kept (`feature_rank` 3: the faces around span three plane directions).
+Artist low-poly meshes have their vertices at corners (85% of those of the shipped training
+meshes, densified, are), while a small model also leaves clumps on flat patches and along
+creases, where a vertex only adds faces; on the training meshes this filter lifts precision from
+0.28 to 0.74 for a loss of 0.02 in recall (README). A smooth input (fewer than CORNER_SHARE of
+its keypoints at corners: a sphere, a torus, a scanned body) keeps every keypoint. Given keypoints are taken as exact
 (no feature snapping unless asked for). The keypoints are then snapped to their nearest input
 vertices (deduplicated); those vertices are locked and QEM collapses every other vertex, so the
 output's vertices are a subset of the input's and its faces follow the input surface. Everything
@@ -22,7 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
-from pdt.geometry.features import snap_to_features
+from pdt.geometry.features import feature_rank, snap_to_features
 from pdt.geometry.io import Mesh
 from pdt.geometry.qem import constrained_qem
 from pdt.geometry.weld import weld
@@ -38,6 +44,7 @@ class RemeshResult:
 
 
 FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
+CORNER_SHARE = 0.05  # below this share of keypoints at corners, an input counts as smooth (all are kept)
 
 
 def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
@@ -49,27 +56,46 @@ def snap_to_vertices(keypoints: np.ndarray, vertices: np.ndarray) -> np.ndarray:
 
 
 def snapped_clusters(points: np.ndarray, mesh: Mesh, norm, radius: float, threshold: float,
-                     min_cluster: int) -> np.ndarray:
-    """Keypoints from transformed points (input coordinates): every point feature-snapped onto `mesh`
-    within `radius`, then clustered, both in the unit-box frame `norm` (where the threshold is)."""
+                     min_cluster: int, corners: bool = True) -> tuple[np.ndarray, list[str]]:
+    """(keypoints, notes) from transformed points (input coordinates): every point feature-snapped
+    onto `mesh` within `radius`, then clustered, both in the unit-box frame `norm` (where the
+    threshold is). With `corners` (and radius > 0), only the keypoints at corners of the input are
+    kept (feature_rank 3 at `radius`) where the input has any (at least CORNER_SHARE of the
+    keypoints): see the module docstring."""
     from pdt.geometry.clustering import cluster
 
     unit = norm.apply(points)
-    if radius > 0:
-        unit = snap_to_features(unit, norm.apply(mesh.vertices), mesh.faces, radius)
-    return norm.undo(cluster(unit, threshold, min_cluster).centroids)
+    if radius <= 0:
+        return norm.undo(cluster(unit, threshold, min_cluster).centroids), []
+    verts = norm.apply(mesh.vertices)
+    unit = snap_to_features(unit, verts, mesh.faces, radius)
+    kp = cluster(unit, threshold, min_cluster).centroids
+    notes: list[str] = []
+    if corners and len(kp):
+        at_corner = feature_rank(kp, verts, mesh.faces, radius) == 3
+        if at_corner.mean() >= CORNER_SHARE and at_corner.sum() >= 4:
+            if not at_corner.all():
+                notes.append(f"kept the {int(at_corner.sum())} of {len(kp)} keypoints that lie at corners of the "
+                             "input (--all-keypoints keeps every one)")
+            kp = kp[at_corner]
+        else:
+            notes.append(f"only {int(at_corner.sum())} of {len(kp)} keypoints lie at corners: the input looks "
+                         f"smooth, so all are kept")
+    return norm.undo(kp), notes
 
 
 def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int | None = None,
            steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None,
            seed: int = 0, target_faces: int | None = None, feature_snap: float | None = None,
-           progress: bool = False) -> RemeshResult:
+           corners: bool = True, progress: bool = False) -> RemeshResult:
     """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3).
 
     feature_snap: a radius in the input's unit-box frame; points are moved onto the nearest corner
     or crease of the input within it (predicted: every transformed point, before clustering; given:
     the keypoints), then snapped to its vertices; 0 turns it off. None: FEATURE_SNAP for predicted
-    keypoints, 0 for given ones (taken as exact)."""
+    keypoints, 0 for given ones (taken as exact).
+    corners: keep only the predicted keypoints at corners of the input (where it has corners; see
+    the module docstring); False keeps every keypoint (`--all-keypoints`)."""
     if feature_snap is None:
         feature_snap = FEATURE_SNAP if keypoints is None else 0.0
     if not (feature_snap >= 0 and np.isfinite(feature_snap)):
@@ -85,8 +111,9 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
         keypoints, notes = res.structure, list(res.notes)
         if feature_snap > 0 and has_faces:
             sc = model.config.sample
-            keypoints = snapped_clusters(res.points, mesh, res.normalization, feature_snap,
-                                         threshold or sc.threshold, min_cluster or sc.min_cluster)
+            keypoints, more = snapped_clusters(res.points, mesh, res.normalization, feature_snap,
+                                               threshold or sc.threshold, min_cluster or sc.min_cluster, corners)
+            notes += more
     else:
         keypoints = np.asarray(keypoints, dtype=np.float64).reshape(-1, 3)
         notes = []

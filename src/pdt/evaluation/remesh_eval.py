@@ -52,6 +52,7 @@ class EvalOptions:
     threshold: float | None = None  # clustering radius of pdt and oracle (None: the checkpoint's, else 0.02)
     min_cluster: int | None = None  # their minimum cluster size (None: the checkpoint's, else 1)
     feature_snap: float | None = None  # pdt's feature snapping radius (None: pdt.apps.remesh.FEATURE_SNAP)
+    corners: bool = True  # pdt and refsnap keep only keypoints at corners (pdt.remesh's `corners`)
 
 
 def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions, rng) -> dict[str, float]:
@@ -125,7 +126,7 @@ def refsnap_keypoints(dense: Mesh, threshold: float, min_cluster: int, o: EvalOp
 
     radius = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
     return snapped_clusters(oracle_reference(dense, o.num_points, o.seed), dense, fit_unit_box(dense.vertices),
-                            radius, threshold, min_cluster)
+                            radius, threshold, min_cluster, o.corners)[0]
 
 
 def oracle_reference(mesh: Mesh, num_points: int, seed: int = 0) -> np.ndarray:
@@ -159,7 +160,8 @@ def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptio
     threshold, min_cluster = clustering_options(model, o)
     if "pdt" in methods:
         outputs["pdt"] = remesh(dense, model=model, num_points=o.num_points, steps=o.steps, threshold=threshold,
-                                min_cluster=min_cluster, seed=o.seed, feature_snap=o.feature_snap).mesh
+                                min_cluster=min_cluster, seed=o.seed, feature_snap=o.feature_snap,
+                                corners=o.corners).mesh
     if "oracle" in methods:
         kp = oracle_keypoints(dense, artist.vertices, threshold, min_cluster, o.num_points, o.seed)
         outputs["oracle"] = remesh(dense, keypoints=kp).mesh
@@ -227,8 +229,10 @@ def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str, model=None) ->
 
     threshold, min_cluster = clustering_options(model, o)
     snap = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
+    kept = ("; only the keypoints at corners of the input are kept, where it has corners" if o.corners
+            else "; every keypoint is kept")
     snapping = (f"pdt's keypoints are moved onto the nearest corner or crease of the input within {snap:g} before "
-                "they are snapped to its vertices. " if snap > 0 else "pdt's keypoints are snapped to the nearest "
+                f"they are snapped to its vertices{kept}. " if snap > 0 else "pdt's keypoints are snapped to the nearest "
                 "input vertices without feature snapping. ") if "pdt" in means else ""
     oracle = (f"oracle: PDT's pipeline with a perfect denoiser (each of the {o.num_points} reference points moved "
               f"to its nearest artist vertex, clustered at threshold {threshold:g} with at least {min_cluster} "

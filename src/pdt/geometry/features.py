@@ -54,23 +54,11 @@ def snap_to_features(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     seed) and weighted equally, which keeps time and memory bounded on multi-million-face inputs. Raises PdtError for a mesh without
     faces or a non-positive radius."""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if faces is None or len(faces) == 0:
-        raise PdtError("feature snapping needs a mesh with faces")
-    if not (radius > 0 and np.isfinite(radius)):
-        raise PdtError(f"feature snapping radius must be positive, got {radius}")
     if not (0 < shrink <= 1) or iterations < 1 or not (0 < rank_tol < 1) or not falloff > 0:
         raise PdtError("feature snapping: need iterations >= 1, 0 < shrink <= 1, 0 < rank_tol < 1 and falloff > 0")
     if not np.all(np.isfinite(pts)):
         raise PdtError("feature snapping: the points must be finite")
-    if len(pts) == 0:
-        return pts.copy()
-    cen, nrm, area = face_planes(vertices, faces)
-    if len(cen) == 0:
-        raise PdtError("feature snapping: every face is degenerate")
-    if len(cen) > max_faces:  # an unbiased, area-proportional stand-in for the whole surface
-        pick = np.random.default_rng(0).choice(len(cen), max_faces, p=area / area.sum())
-        cen, nrm, area = cen[pick], nrm[pick], np.full(max_faces, area.sum() / max_faces)
-    tree = cKDTree(cen)
+    cen, nrm, area, tree = _planes_tree(vertices, faces, radius, max_faces)
     out = pts.copy()
     for lo in range(0, len(pts), CHUNK):
         part, r = pts[lo:lo + CHUNK], float(radius)
@@ -82,28 +70,52 @@ def snap_to_features(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray
     return out
 
 
-def _solve_step(x: np.ndarray, start: np.ndarray, tree: cKDTree, cen, nrm, area, r: float, max_move: float,
-                rank_tol: float, falloff: float) -> np.ndarray:
-    """One re-centred least-squares solve for every point (vectorised over the gathered faces)."""
+def _planes_tree(vertices, faces, radius: float, max_faces: int):
+    """The face planes (see face_planes) and a k-d tree of their centroids, checked; a mesh with more
+    than max_faces faces is represented by max_faces faces drawn by area (fixed seed), weighted equally."""
+    if faces is None or len(faces) == 0:
+        raise PdtError("feature snapping needs a mesh with faces")
+    if not (radius > 0 and np.isfinite(radius)):
+        raise PdtError(f"feature snapping radius must be positive, got {radius}")
+    cen, nrm, area = face_planes(vertices, faces)
+    if len(cen) == 0:
+        raise PdtError("feature snapping: every face is degenerate")
+    if len(cen) > max_faces:  # an unbiased, area-proportional stand-in for the whole surface
+        pick = np.random.default_rng(0).choice(len(cen), max_faces, p=area / area.sum())
+        cen, nrm, area = cen[pick], nrm[pick], np.full(max_faces, area.sum() / max_faces)
+    return cen, nrm, area, cKDTree(cen)
+
+
+def _quadrics(x: np.ndarray, tree: cKDTree, cen, nrm, area, r: float, falloff: float):
+    """(A (K, 3, 3), b (K, 3), counts (K,)): each point's weighted plane quadric around its current
+    estimate x, in residual form (A dx = b minimises the summed squared plane distances of x + dx)."""
     groups = tree.query_ball_point(x, r)
     counts = np.fromiter((len(g) for g in groups), dtype=np.int64, count=len(groups))
+    k = len(x)
+    A, b = np.zeros((k, 3, 3)), np.zeros((k, 3))
     if counts.sum() == 0:
-        return x
-    owner = np.repeat(np.arange(len(x)), counts)
+        return A, b, counts
+    owner = np.repeat(np.arange(k), counts)
     idx = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups if len(g)])
     d2 = ((cen[idx] - x[owner]) ** 2).sum(axis=1)
     w = area[idx] * np.exp(-d2 / (2.0 * (falloff * r) ** 2))
     n = nrm[idx]
     offset = (n * cen[idx]).sum(axis=1)  # plane: n . y = offset
-    k = len(x)
-    A = np.empty((k, 3, 3))
     for i in range(3):
         for j in range(i, 3):
             A[:, i, j] = A[:, j, i] = np.bincount(owner, w * n[:, i] * n[:, j], minlength=k)
-    # residual form around the current estimate: A dx = sum w n (offset - n . x)
     res = w * (offset - (n * x[owner]).sum(axis=1))
     b = np.stack([np.bincount(owner, res * n[:, i], minlength=k) for i in range(3)], axis=1)
+    return A, b, counts
+
+
+def _solve_step(x: np.ndarray, start: np.ndarray, tree: cKDTree, cen, nrm, area, r: float, max_move: float,
+                rank_tol: float, falloff: float) -> np.ndarray:
+    """One re-centred least-squares solve for every point (vectorised over the gathered faces)."""
+    A, b, counts = _quadrics(x, tree, cen, nrm, area, r, falloff)
     has = counts > 0
+    if not has.any():
+        return x
     evals, evecs = np.linalg.eigh(A[has])
     top = evals[:, -1:]
     inv = np.where(evals > rank_tol * top, 1.0 / np.where(evals > 0, evals, 1.0), 0.0)
@@ -114,3 +126,21 @@ def _solve_step(x: np.ndarray, start: np.ndarray, tree: cKDTree, cen, nrm, area,
     too_far = np.linalg.norm(new - start, axis=1) > max_move
     new[too_far] = x[too_far]
     return new
+
+
+def feature_rank(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, radius: float,
+                 rank_tol: float = 0.02, falloff: float = 0.3, max_faces: int = MAX_FACES) -> np.ndarray:
+    """(K,) int: how many independent plane directions the faces within `radius` of each point span
+    (0: no face near; 1: a flat patch; 2: a crease or a curved strip; 3: a corner), counted as the
+    eigenvalues of the point's plane quadric (weighted as in snap_to_features) above `rank_tol` of
+    the largest. A keypoint of rank 1 sits in the middle of a flat region, where an artist mesh
+    has no vertex."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    cen, nrm, area, tree = _planes_tree(vertices, faces, radius, max_faces)
+    out = np.zeros(len(pts), dtype=np.int64)
+    for lo in range(0, len(pts), CHUNK):
+        A, _, counts = _quadrics(pts[lo:lo + CHUNK], tree, cen, nrm, area, float(radius), falloff)
+        ev = np.linalg.eigvalsh(A)
+        rank = (ev > rank_tol * ev[:, -1:]).sum(axis=1)
+        out[lo:lo + CHUNK] = np.where(counts > 0, rank, 0)
+    return out
