@@ -59,6 +59,16 @@ def test_cli_remesh_with_trained_model(trained_tiny, artist_and_dense, tmp_path)
     assert tm.is_watertight, "a closed input gives a closed output"
     kp, _ = load_points_ply(tmp_path / "low.keypoints.ply")
     assert len(kp) >= 3
+    # every cluster, every keypoint: a superset of what the defaults keep
+    more = tmp_path / "more.obj"
+    r = pdt("remesh", path, "--checkpoint", ckpt, "-o", more, "--points", "1024", "--steps", "100", "--quiet",
+            "--min-cluster", "1", "--all-keypoints")
+    assert r.returncode == 0, r.stderr
+    kp_more, _ = load_points_ply(tmp_path / "more.keypoints.ply")
+    assert len(kp_more) > len(kp)
+    r = pdt("remesh", path, "--checkpoint", ckpt, "-o", tmp_path / "bad.obj", "--min-cluster", "0", "--quiet")
+    assert r.returncode == 1 and r.stderr.strip().splitlines() == [r.stderr.strip()] and "min-cluster" in r.stderr
+    assert not (tmp_path / "bad.obj").exists()
 
 
 def test_remesh_from_artist_keypoints_recovers_the_artist_mesh(artist_and_dense):

@@ -120,7 +120,7 @@ def _remesh(a: argparse.Namespace) -> int:
                       "README)", file=sys.stderr)
         model = api.load(a.checkpoint, device=a.device)
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
-                 seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
+                 min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
                  corners=not a.all_keypoints, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
@@ -333,6 +333,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--keypoints", default=None, help="use these keypoints (PLY or any point file) instead of PDT")
     r.add_argument("--steps", type=int, default=None)
     r.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
+    r.add_argument("--min-cluster", type=int, default=None,
+                   help="drop clusters with fewer points (default: the checkpoint's; lower: more vertices, "
+                        "higher recall, lower precision; see the README)")
     r.add_argument("--points", type=int, default=None,
                    help="reference points N (default: the checkpoint's training N; paper: 8192)")
     r.add_argument("--target-faces", type=int, default=None, help="stop at this face count")

@@ -98,6 +98,8 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
     the module docstring); False keeps every keypoint (`--all-keypoints`)."""
     if feature_snap is None:
         feature_snap = FEATURE_SNAP if keypoints is None else 0.0
+    if min_cluster is not None and min_cluster < 1:
+        raise PdtError(f"min_cluster (--min-cluster) must be at least 1, got {min_cluster}")
     if not (feature_snap >= 0 and np.isfinite(feature_snap)):
         raise PdtError(f"feature_snap (--feature-snap) must be a radius >= 0, got {feature_snap}")
     has_faces = mesh.faces is not None and len(mesh.faces) > 0
