@@ -9,9 +9,10 @@ corner of the input are kept (`feature_rank` 3: the faces around span three plan
 Artist low-poly meshes have their vertices at corners (85% of those of the shipped training
 meshes, densified, are), while a small model also leaves clumps on flat patches and along
 creases, where a vertex only adds faces; on the training meshes this filter lifts precision from
-0.28 to 0.74 for a loss of 0.02 in recall (README). A smooth input (fewer than CORNER_SHARE of
-its keypoints at corners: a sphere, a torus, a scanned body) keeps every keypoint. Given keypoints are taken as exact
-(no feature snapping unless asked for). The keypoints are then snapped to their nearest input
+0.28 to 0.74 for a loss of 0.02 in recall (README). An input with fewer than CORNER_SHARE of its
+keypoints at corners (a sphere, a torus) counts as smooth and keeps every keypoint; smooth inputs
+with a few folds or rims (cloth) do not count as smooth, and need `corners=False`. Given keypoints
+are taken as exact (no feature snapping unless asked for). The keypoints are then snapped to their nearest input
 vertices (deduplicated); those vertices are locked and QEM collapses every other vertex, so the
 output's vertices are a subset of the input's and its faces follow the input surface. Everything
 is in the input's own coordinates.

@@ -17,6 +17,10 @@ The estimate is re-centred and solved again `iterations` times, each with the ra
 `shrink`, which pulls a keypoint between two features toward the nearer one. A move longer than `radius` is refused (the keypoint stays): near
 nearly parallel planes the solution is ill-conditioned.
 
+`feature_rank` reads the same quadric the other way: how many plane directions the faces around a
+point span (1 on a flat patch, 2 on a crease, 3 at a corner), which `pdt.remesh` uses to keep only
+the keypoints at corners.
+
 All lengths are in the mesh's own units (`pdt.remesh` works in the unit-box frame).
 """
 from __future__ import annotations
