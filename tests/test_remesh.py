@@ -173,8 +173,17 @@ def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
     assert r.returncode == 0, r.stderr
     text = report.read_text()
     assert "| oracle |" in text and "perfect denoiser" in text and "at least 3 points" in text
-    assert "| refsnap |" in text
+    assert "| refsnap |" in text and "only the keypoints at corners of the input are kept" in text
     rows = list(csv.DictReader(open(report.with_suffix(".csv"))))
+    every = tmp_path / "every.md"
+    r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--baseline", "refsnap",
+            "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015", "--all-keypoints",
+            "-o", every, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "every keypoint is kept" in every.read_text()
+    filtered = {r["shape"]: int(r["V"]) for r in rows if r["method"] == "refsnap"}
+    unfiltered = {r["shape"]: int(r["V"]) for r in csv.DictReader(open(every.with_suffix(".csv")))}
+    assert all(filtered[s] <= unfiltered[s] for s in filtered) and sum(filtered.values()) < sum(unfiltered.values())
     oracle = {r["shape"]: r for r in rows if r["method"] == "oracle"}
     qem_f = {r["shape"]: int(r["F"]) for r in rows if r["method"] == "qem"}
     assert len(oracle) == 2 and all(qem_f[s] <= int(oracle[s]["F"]) for s in oracle), "QEM gets the oracle's face count"

@@ -231,9 +231,10 @@ def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str, model=None) ->
     snap = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
     kept = ("; only the keypoints at corners of the input are kept, where it has corners" if o.corners
             else "; every keypoint is kept")
-    snapping = (f"pdt's keypoints are moved onto the nearest corner or crease of the input within {snap:g} before "
-                f"they are snapped to its vertices{kept}. " if snap > 0 else "pdt's keypoints are snapped to the nearest "
-                "input vertices without feature snapping. ") if "pdt" in means else ""
+    who = " and ".join(m for m in ("pdt", "refsnap") if m in means)
+    snapping = (f"{who}: keypoints are moved onto the nearest corner or crease of the input within {snap:g} before "
+                f"they are snapped to its vertices{kept}. " if snap > 0 else f"{who}: keypoints are snapped to the "
+                "nearest input vertices without feature snapping. ") if who else ""
     oracle = (f"oracle: PDT's pipeline with a perfect denoiser (each of the {o.num_points} reference points moved "
               f"to its nearest artist vertex, clustered at threshold {threshold:g} with at least {min_cluster} "
               f"points, snapped, constrained QEM). " if "oracle" in means else "")
