@@ -1,0 +1,144 @@
+"""`pdt evaluate remesh|joints|lines`: the paper's tables against baselines (part of the `pdt` command,
+see pdt.cli). Each handler writes a markdown report with a per-shape CSV beside it."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from pdt.errors import PdtError
+
+
+def _evaluate(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.data.artist import find_meshes
+    from pdt.evaluation.remesh_eval import EvalOptions, evaluate
+
+    paths = find_meshes(a.data)[: a.limit or None]
+    if not paths:
+        raise PdtError(f"--data {a.data}: no meshes found")
+    methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
+    o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed,
+                    threshold=a.threshold, min_cluster=a.min_cluster, feature_snap=a.feature_snap,
+                    corners=not a.all_keypoints)
+    report = Path(a.out)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
+                     progress=not a.quiet)
+    print(report.read_text())
+    print(f"wrote {report} and {report.with_suffix('.csv')} ({len(paths)} shapes, methods {', '.join(means)})")
+    return 0
+
+
+def _evaluate_joints(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.data.rigged import rigged_characters
+    from pdt.evaluation.joints_eval import JointsEvalOptions, evaluate
+
+    chars = rigged_characters(a.data, split=a.split, seed=a.data_seed, test_fraction=a.test_fraction)
+    chars = chars[: a.limit or None]
+    models = {}
+    if a.checkpoint:
+        models["pdt"] = api.load(a.checkpoint, device=a.device)
+    if a.regression:
+        models["regression"] = api.load(a.regression, device=a.device)
+        if models["regression"].config.model.kind != "regression":
+            raise PdtError(f"--regression {a.regression}: not a regression checkpoint (model.kind is "
+                           f"{models['regression'].config.model.kind!r})")
+    methods = list(models) + list(a.baseline or ["skeleton"])
+    o = JointsEvalOptions(num_points=a.points, steps=a.steps, seed=a.seed, tolerance=a.tolerance)
+    report = Path(a.out)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    means = evaluate(chars, methods, models, o, report, progress=not a.quiet, source=str(a.data))
+    print(report.read_text())
+    print(f"wrote {report} and {report.with_suffix('.csv')} ({len(chars)} characters, methods {', '.join(means)})")
+    return 0
+
+
+def _evaluate_lines(a: argparse.Namespace) -> int:
+    from pdt import api
+    from pdt.data.garments import garment_shapes
+    from pdt.evaluation.lines_eval import LinesEvalOptions, evaluate
+
+    shapes = garment_shapes(a.data, seed=a.seed)[: a.limit or None]
+    model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
+    methods = (["pdt"] if model else []) + list(a.baseline or ["sharp"])
+    o = LinesEvalOptions(points=a.points or [model.config.data.num_points if model else 2048], steps=a.steps,
+                         seed=a.seed)
+    report = Path(a.out)
+    report.parent.mkdir(parents=True, exist_ok=True)
+    means = evaluate(shapes, methods, model, o, report, progress=not a.quiet, source=str(a.data))
+    print(report.read_text())
+    print(f"wrote {report} and {report.with_suffix('.csv')} ({len(shapes)} garments, methods {', '.join(means)})")
+    return 0
+
+
+def add_evaluate_parser(sub) -> None:
+    """Add the `evaluate` verb and its three tasks to the `pdt` subparsers `sub`."""
+    e = sub.add_parser("evaluate", help="evaluate against baselines", description="Evaluate a task against baselines.")
+    esub = e.add_subparsers(dest="task", required=True)
+    er = esub.add_parser("remesh", help="remeshing, paper Table 1", description=(
+        "Densify each artist mesh in --data, remesh it with PDT (given --checkpoint) and the baselines, and write "
+        "a Table-1-like markdown report with a per-shape CSV beside it."))
+    er.add_argument("--data", required=True, help="folder of artist meshes, a list file, or one mesh")
+    er.add_argument("--checkpoint", default=None)
+    er.add_argument("--baseline", action="append",
+                    choices=["qem", "isotropic", "voxel", "cvt", "artist", "oracle", "refsnap"],
+                    help="baselines to run (repeatable; default: qem, isotropic, voxel, artist; cvt needs the cvt "
+                         "extra; oracle is PDT's pipeline with a perfect denoiser: the ceiling of what follows it; "
+                         "refsnap is the pipeline with no network: the reference points feature-snapped)")
+    er.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
+    er.add_argument("--limit", type=int, default=0, help="evaluate only the first K meshes")
+    er.add_argument("--resolution", type=int, default=128, help="densify resolution of the inputs")
+    er.add_argument("--points", type=int, default=8192)
+    er.add_argument("--steps", type=int, default=None)
+    er.add_argument("--threshold", type=float, default=None,
+                    help="clustering radius of pdt and oracle (default: the checkpoint's, else 0.02)")
+    er.add_argument("--min-cluster", type=int, default=None,
+                    help="minimum cluster size of pdt and oracle (default: the checkpoint's, else 1)")
+    er.add_argument("--feature-snap", type=float, default=None, metavar="R",
+                    help="pdt's feature snapping radius in the unit box (default 0.08; 0: off; see pdt remesh)")
+    er.add_argument("--all-keypoints", action="store_true",
+                    help="pdt and refsnap keep every keypoint, not only those at corners (see pdt remesh)")
+    er.add_argument("--seed", type=int, default=0)
+    er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    er.add_argument("--quiet", action="store_true")
+    er.set_defaults(fn=_evaluate)
+    ej = esub.add_parser("joints", help="joint prediction, paper Table 2", description=(
+        "Predict the joints of every rigged character in --data with PDT (given --checkpoint), the feed-forward "
+        "regression baseline (given --regression) and the classical skeleton baseline, and write a Table-2-like "
+        "markdown report with a per-shape CSV beside it."))
+    ej.add_argument("--data", required=True, help="folder of glTF skins, or a ModelsResource-RigNetv1 folder")
+    ej.add_argument("--split", default="all", choices=["train", "val", "test", "all"],
+                    help="RigNet layout: which split file; a glTF folder: the fixed-seed hash split that "
+                         "training uses (data.seed, data.test_fraction); default: every character")
+    ej.add_argument("--test-fraction", type=float, default=0.1, help="glTF folder: as data.test_fraction in training")
+    ej.add_argument("--data-seed", type=int, default=0, help="glTF folder: as data.seed in training")
+    ej.add_argument("--checkpoint", default=None, help="a PDT joints checkpoint")
+    ej.add_argument("--regression", default=None, help="a checkpoint trained with model.kind=regression")
+    ej.add_argument("--baseline", action="append", choices=["skeleton"], help="classical baselines (default: skeleton)")
+    ej.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
+    ej.add_argument("--limit", type=int, default=0, help="evaluate only the first K characters")
+    ej.add_argument("--tolerance", type=float, default=0.1, help="Hungarian hit radius (unit-box frame)")
+    ej.add_argument("--points", type=int, default=None)
+    ej.add_argument("--steps", type=int, default=None)
+    ej.add_argument("--seed", type=int, default=0)
+    ej.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    ej.add_argument("--quiet", action="store_true")
+    ej.set_defaults(fn=_evaluate_joints)
+    el = esub.add_parser("lines", help="garment feature lines (paper 6.4.4)", description=(
+        "Extract the feature lines of every GarmentCode garment in --data with PDT (given --checkpoint, at each "
+        "--points N: the density test) and the classical sharp-edge baseline, and write a markdown report with "
+        "a per-shape CSV beside it."))
+    el.add_argument("--data", required=True, help="folder of garments (*_sim_segmentation.txt beside each mesh)")
+    el.add_argument("--checkpoint", default=None, help="a lines checkpoint")
+    el.add_argument("--baseline", action="append", choices=["sharp"], help="classical baselines (default: sharp)")
+    el.add_argument("--points", type=int, nargs="+", default=None,
+                    help="PDT reference-point counts, e.g. 2048 4096 8192 (default: the checkpoint's)")
+    el.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
+    el.add_argument("--limit", type=int, default=0)
+    el.add_argument("--steps", type=int, default=None)
+    el.add_argument("--seed", type=int, default=0)
+    el.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    el.add_argument("--quiet", action="store_true")
+    el.set_defaults(fn=_evaluate_lines)
