@@ -124,6 +124,9 @@ class DataConfig:
     split: str = "train"  # meshes: train | val | test part of the fixed-seed split by file
     test_fraction: float = 0.1
     val_fraction: float = 0.0
+    # rigs: a fixed split file instead of the hash split (a shipped name such as rigs-v1, or a JSON
+    # file; pdt.data.splits): data.split names its part, and unlisted characters are left out
+    split_file: str = ""
     max_vertices: int = 8192  # meshes: drop meshes with more unique vertices (the paper's filter)
     num_points: int = 512  # N reference points per shape
     seed: int = 0
@@ -165,6 +168,9 @@ class TrainConfig:
     seed: int = 0
     log_every: int = 10
     save_every: int = 0  # 0: only at the end
+    # keep every periodic save as checkpoint-step<N>.safetensors besides the rolling checkpoint
+    # (for quality-against-steps curves and for shipping an earlier step of a constant-LR run)
+    snapshots: bool = False
     max_minutes: float = 0.0  # stop early after this wall time (0: no limit); the step is recorded
     tensorboard: bool = False
     # uniform (the paper) | min-snr (weights min(SNR, snr_gamma) / SNR) | precond (with

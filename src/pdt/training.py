@@ -79,7 +79,8 @@ def load_shapes(cfg: Config, progress: bool = False) -> list:
             from pdt.data.rigged import rigged_shapes
 
             shapes += rigged_shapes(d.path, split=d.split, seed=d.seed, test_fraction=d.test_fraction,
-                                    val_fraction=d.val_fraction, max_vertices=d.max_vertices, progress=progress)
+                                    val_fraction=d.val_fraction, max_vertices=d.max_vertices, progress=progress,
+                                    split_file=d.split_file or None)
             continue
         if source == "garment-files":
             from pdt.data.garments import garment_shapes
@@ -254,6 +255,8 @@ class Trainer:
                 last_t, last_step, losses = now, self.step, []
             if main and tc.save_every and self.step % tc.save_every == 0:
                 self.save()
+                if tc.snapshots:
+                    self.save(self.out_dir / f"checkpoint-step{self.step}.safetensors")
             if stop_early:
                 break
         bar.close()

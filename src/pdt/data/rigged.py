@@ -33,8 +33,11 @@ def is_rignet_layout(root: str | os.PathLike) -> bool:
 
 
 def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, test_fraction: float = 0.1,
-                val_fraction: float = 0.0, remesh: bool = True) -> list[tuple[Path, Path | None]]:
-    """(mesh path, rig path or None for glTF skins) of one split of the characters under `root`."""
+                val_fraction: float = 0.0, remesh: bool = True,
+                split_file: str | os.PathLike | None = None) -> list[tuple[Path, Path | None]]:
+    """(mesh path, rig path or None for glTF skins) of one split of the characters under `root`.
+    With `split_file` (a shipped split name such as 'rigs-v1', or a JSON file; pdt.data.splits) the
+    part is read from it instead of the hash split of seed/test_fraction/val_fraction."""
     from pdt.rigging.io import rignet_dataset
 
     root = Path(root)
@@ -54,6 +57,12 @@ def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, te
         raise PdtError(f"{root}: no glTF skins (.glb/.gltf) and no RigNet split files (train_final.txt ...)")
     if split == "all":
         return [(p, None) for p in files]
+    if split_file:
+        from pdt.data.splits import load_split, split_names
+
+        names = {(str(p.relative_to(root).with_suffix("")).replace(os.sep, "/") if root.is_dir() else p.stem): p
+                 for p in files}
+        return [(names[n], None) for n in split_names(list(names), load_split(split_file), split)]
     part = split_by_file(files, seed=seed, test_fraction=test_fraction, val_fraction=val_fraction,
                          root=root if root.is_dir() else None)[split]
     return [(p, None) for p in part]
@@ -80,10 +89,11 @@ def load_character(mesh_path: str | os.PathLike, rig_path: str | os.PathLike | N
 
 
 def rigged_characters(path: str | os.PathLike, split: str = "train", seed: int = 0, test_fraction: float = 0.1,
-                      val_fraction: float = 0.0, progress: bool = False) -> list[tuple[Shape, Rig]]:
+                      val_fraction: float = 0.0, progress: bool = False,
+                      split_file: str | os.PathLike | None = None) -> list[tuple[Shape, Rig]]:
     """Every character of one split, loaded; files that fail to load raise (one bad file is a bad dataset)."""
     root = Path(path)
-    items = find_rigged(root, split, seed, test_fraction, val_fraction)
+    items = find_rigged(root, split, seed, test_fraction, val_fraction, split_file=split_file)
     out = []
     for mesh_path, rig_path in tqdm(items, desc=f"rigs ({split})", disable=not progress, dynamic_ncols=True):
         rel = mesh_path.relative_to(root) if root.is_dir() and mesh_path.is_relative_to(root) else Path(mesh_path.name)
@@ -94,10 +104,11 @@ def rigged_characters(path: str | os.PathLike, split: str = "train", seed: int =
 
 
 def rigged_shapes(path: str | os.PathLike, split: str = "train", seed: int = 0, test_fraction: float = 0.1,
-                  val_fraction: float = 0.0, max_vertices: int | None = None, progress: bool = False) -> list[Shape]:
+                  val_fraction: float = 0.0, max_vertices: int | None = None, progress: bool = False,
+                  split_file: str | os.PathLike | None = None) -> list[Shape]:
     """Training shapes (meshes + merged deforming joints) of one split. max_vertices is ignored
     (rig meshes are not targets); it is accepted so all mesh sources share one signature."""
     del max_vertices
-    return [s for s, _ in rigged_characters(path, split, seed, test_fraction, val_fraction, progress)]
+    return [s for s, _ in rigged_characters(path, split, seed, test_fraction, val_fraction, progress, split_file)]
 
 

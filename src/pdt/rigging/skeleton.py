@@ -25,9 +25,13 @@ import numpy as np
 from pdt.errors import PdtError
 from pdt.rigging.rig import Rig
 
-ROOT_RULE = ("tree centre: smallest eccentricity in bone-length distance along the tree; joints within "
-             "5% of the tree diameter of the minimum are tied and the one closest to the area-weighted "
-             "surface centroid wins (then the smaller eccentricity, then the lower input index)")
+ROOT_RULE = ("pelvis: the branch joint from which two legs leave (neighbour subtrees of at most a quarter of "
+             "the joints that reach within 15% of the height of the floor (the 5th percentile of vertex heights, y up)); of several such joints those "
+             "whose two longest legs drop within 85% of the longest pair, then the one farthest from the highest "
+             "joint (the head end of a quadruped); without one, the tree centre "
+             "(smallest eccentricity, ties within 5% of the diameter to the joint closest to the surface centroid)")
+LEG_REACH = 0.15  # a leg's lowest joint lies within this share of the height above the mesh's lowest point
+LEG_SHARE = 0.25  # a leg is a subtree of at most this share of the joints
 
 
 # ----------------------------------------------------------------------------- input checks
@@ -158,6 +162,52 @@ def _tree_distances(n: int, edges: list[tuple[int, int, float]]) -> np.ndarray:
     return dist
 
 
+def _pelvis(p: np.ndarray, edges: list[tuple[int, int, float]], v: np.ndarray) -> int | None:
+    """The joint where two legs meet the body (see ROOT_RULE), or None when no joint qualifies."""
+    n = len(p)
+    floor, height = float(np.percentile(v[:, 1], 5)), float(np.ptp(v[:, 1]))
+    if n < 4 or height <= 0:
+        return None
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for a, b, _ in edges:
+        adj[a].append(b)
+        adj[b].append(a)
+
+    def subtree(start: int, skip: int) -> list[int]:
+        seen, stack = {skip, start}, [start]
+        out = []
+        while stack:
+            u = stack.pop()
+            out.append(u)
+            for w in adj[u]:
+                if w not in seen:
+                    seen.add(w)
+                    stack.append(w)
+        return out
+
+    reach = floor + LEG_REACH * height
+    cands, drops = [], []
+    for j in range(n):
+        if len(adj[j]) < 3:
+            continue
+        legs = []
+        for w in adj[j]:
+            sub = subtree(w, j)
+            low = float(p[sub, 1].min())
+            if len(sub) <= max(2, LEG_SHARE * n) and low <= reach:
+                legs.append(float(p[j, 1]) - low)
+        if len(legs) >= 2:
+            cands.append(j)
+            drops.append(sum(sorted(legs)[-2:]))  # the two longest legs
+    if not cands:
+        return None
+    drops = np.asarray(drops)
+    tied = [c for c, d in zip(cands, drops) if d >= 0.85 * drops.max()]  # a knee between touching legs loses
+    top = p[int(np.argmax(p[:, 1]))]
+    far = np.linalg.norm(p[tied] - top, axis=1)
+    return int(tied[int(np.argmax(far))])
+
+
 def connect_joints(joints, vertices, faces, root: int | None = None, outside_penalty: float = 20.0,
                    *, sample_step: float | None = None) -> Rig:
     """Link an unordered (J, 3) joint set inside a mesh into a bone tree.
@@ -168,10 +218,16 @@ def connect_joints(joints, vertices, faces, root: int | None = None, outside_pen
     bounding-box diagonal), a sample being outside where |generalised winding number| < 0.5.
 
     Root rule (when `root` is None; `root` is otherwise an index into the input `joints`): the
-    centre of the tree, i.e. the joint with the smallest eccentricity (largest distance along the
-    tree's bones to any other joint). Joints within 5% of the tree diameter of that minimum are
-    treated as tied and the one closest to the area-weighted surface centroid of the mesh wins, so
-    a biped roots at the hips / lower spine rather than at a joint halfway up an arm.
+    pelvis, found as the branch joint from which two legs leave: two neighbour subtrees of at most
+    a quarter of the joints whose lowest joint lies within 15% of the mesh's height above the floor,
+    the 5th percentile of the vertex heights (y up, as in glTF; a percentile, so that a tail hanging
+    below the paws does not set the floor). Of several (a quadruped's hips and shoulders, a spider's thorax
+    joints, a knee where touching legs were joined) those whose two longest legs drop at least 85%
+    as far as the best pair are kept, and the one farthest from the highest joint wins, which is the rear of a quadruped whose
+    head is up. Where no joint qualifies (fish, snakes, a character lying down) the root is the
+    centre of the tree: the joint with the smallest eccentricity (largest distance along the
+    tree's bones to any other joint), joints within 5% of the tree diameter of that minimum tied
+    and the one closest to the area-weighted surface centroid winning.
 
     The returned Rig lists the joints in breadth-first order from the root (children of a joint by
     ascending input index), so every parent precedes its children; names are "joint_0" (the root),
@@ -213,6 +269,8 @@ def connect_joints(joints, vertices, faces, root: int | None = None, outside_pen
 
     link = _prim(cost)
     edges = [(int(c), int(link[c]), float(np.linalg.norm(p[c] - p[link[c]]))) for c in range(n) if link[c] >= 0]
+    if root is None:
+        root = _pelvis(p, edges, v)
     if root is None:
         dist = _tree_distances(n, edges)
         ecc = dist.max(axis=1)

@@ -189,9 +189,26 @@ def _bone_weights(v, f, a, b, method, heat_constant, vis_samples, n_candidates, 
     return out
 
 
+def _keep_local(Wb: np.ndarray, bones: np.ndarray) -> np.ndarray:
+    """Per-bone weights (N, B) restricted to each vertex's dominant bone and the bones that share a
+    joint with it, rows renormalised. Heat diffuses over the whole surface, so without this a
+    shoulder bone keeps small weights on the torso and the head, and posing the arm moves the head."""
+    nb = len(bones)
+    if nb <= 1:
+        return Wb
+    share = np.zeros((nb, nb), dtype=bool)
+    for k in range(2):
+        for m in range(2):
+            share |= bones[:, k][:, None] == bones[:, m][None, :]
+    keep = share[np.argmax(Wb, axis=1)]
+    out = np.where(keep, Wb, 0.0)
+    s = out.sum(axis=1, keepdims=True)
+    return np.where(s > 0, out / np.where(s > 0, s, 1.0), Wb)
+
+
 def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertices: int = 50_000,
                  heat_constant: float = 1.0, min_weight: float = 1e-4, visibility_samples: int = 8,
-                 candidates: int = 6) -> np.ndarray:
+                 candidates: int = 6, local: bool = True) -> np.ndarray:
     """(V, J) float64 skin weights, non-negative, rows summing to 1.
 
     method "heat" (Pinocchio's bone heat): for every bone b solve (-L + M H) w_b = M H p_b, i.e.
@@ -211,7 +228,10 @@ def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertice
     one (seams of exported meshes); vertices on no face get their nearest bone outright; faces with
     a repeated index are ignored. Meshes with more than `max_vertices` face vertices are solved on a
     decimated proxy (libigl shortest-edge collapse to ~2 * max_vertices faces, see `_proxy`) and
-    transferred by barycentric interpolation at the closest proxy point. Finally weights below `min_weight` are zeroed and rows renormalised.
+    transferred by barycentric interpolation at the closest proxy point. With `local` (the default)
+    a vertex keeps weight only from its dominant bone and the bones that share a joint with it
+    (`_keep_local`), so no bone reaches across the body to the head or the other limbs. Finally
+    weights below `min_weight` are zeroed and rows renormalised.
     The rig is not modified (set rig.weights / rig.deforming yourself).
     """
     if method not in ("heat", "distance"):
@@ -258,6 +278,8 @@ def skin_weights(vertices, faces, rig: Rig, method: str = "heat", *, max_vertice
         remap[idx] = np.arange(len(idx))
         Wb[idx] = _bone_weights(uv[idx], remap[uf], a, b, method, float(heat_constant), int(visibility_samples),
                                 int(candidates), int(max_vertices))
+    if local:
+        Wb = _keep_local(Wb, bones)
     Wb = Wb[inv]
     W = np.zeros((nv, nj))
     for k, parent in enumerate(bones[:, 0]):
