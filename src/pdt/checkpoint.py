@@ -39,16 +39,71 @@ def save_checkpoint(path: str | Path, config: Config, tensors: dict[str, torch.T
     return path
 
 
-def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None = None) -> Path:
+def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None = None, *, half: bool = False,
+                   recipe: str = "", data: str = "") -> Path:
     """Write the EMA weights of training checkpoint `src` alone to `dst` (atomic): a quarter of the
-    size, enough for pdt.load and every inference command, not for --resume. `overrides`
-    ("sample.steps=100", ...) change the stored config, e.g. the sampling defaults."""
+    size (an eighth with `half`: float16, loaded back into float32), enough for pdt.load and every
+    inference command, not for --resume. `overrides` ("sample.steps=100", ...) change the stored
+    config, e.g. the sampling defaults. The state records where the weights came from: the step,
+    `recipe` (the command that trained them) and `data`, the training wall time and final loss read
+    from the run's log.jsonl beside `src` (if there), and the git commit of the code exporting them."""
     config, tensors, state = load_checkpoint(src)
     config = config.override(overrides or [])
     ema = {k: v for k, v in tensors.items() if k.startswith("ema.")}
     if not ema:
         raise PdtError(f"checkpoint {src}: holds no EMA weights to export")
-    return save_checkpoint(dst, config, ema, {"step": int(state.get("step", 0)), "inference_only": True})
+    bad = [k for k, v in ema.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        raise PdtError(f"checkpoint {src}: {len(bad)} EMA tensors hold NaN or infinite values (e.g. {bad[0]}); not exported")
+    if half:
+        big = [k for k, v in ema.items() if v.is_floating_point() and v.abs().max() > 6e4]
+        if big:
+            raise PdtError(f"checkpoint {src}: {big[0]} exceeds the float16 range; export without --half")
+        ema = {k: v.half() if v.is_floating_point() else v for k, v in ema.items()}
+    step = int(state.get("step", 0))
+    info = {"step": step, "precision": "float16" if half else "float32", "recipe": recipe, "data": data,
+            "commit": _git_commit(), "source": Path(src).name, **_run_log(Path(src).with_name("log.jsonl"), step)}
+    return save_checkpoint(dst, config, ema, {"step": step, "inference_only": True, "info": info})
+
+
+def _run_log(log: Path, step: int) -> dict[str, Any]:
+    """Wall time (summed over resumed segments) and the last logged loss up to `step`, from log.jsonl."""
+    if not log.is_file():
+        return {}
+    recs = []
+    for line in log.read_text().splitlines():
+        try:
+            r = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(r, dict) and "step" in r and r["step"] <= step:
+            recs.append(r)
+    if not recs:
+        return {}
+    wall, last = 0.0, 0.0
+    for r in recs:  # elapsed_s restarts at each --resume
+        e = float(r.get("elapsed_s", 0.0))
+        if e < last:
+            wall += last
+        last = e
+    return {"wall_s": round(wall + last, 1), "final_loss": float(recs[-1]["loss"]), "loss_at_step": int(recs[-1]["step"])}
+
+
+def _git_commit() -> str:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=10)
+        return out.stdout.strip() if out.returncode == 0 else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def checkpoint_info(path: str | Path) -> dict[str, Any]:
+    """The provenance an exported checkpoint records (see export_weights); {} for others."""
+    _, _, state = load_checkpoint(path)
+    return dict(state.get("info", {}))
 
 
 def load_checkpoint(path: str | Path) -> tuple[Config, dict[str, torch.Tensor], dict[str, Any]]:

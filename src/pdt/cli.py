@@ -73,7 +73,88 @@ def write_transform(res, out: Path, extra: dict | None = None) -> list[Path]:
     return paths
 
 
+DEMO_SEEDS = {"remesh": 3, "rig": 12, "lines": 5}  # the built-in inputs (procedural, made on the spot)
+
+
 def _demo(a: argparse.Namespace) -> int:
+    """The three shipped models on built-in inputs, one viewer page and pictures (default), or
+    with --train the old job: train the tiny preset briefly and transform a shape."""
+    if a.train:
+        return _demo_train(a)
+    import time
+
+    from pdt import api
+    from pdt.apps.rig import write_rig
+    from pdt.checkpoints import builtin_checkpoint
+    from pdt.data.artist_procedural import artist_shapes
+    from pdt.data.characters import characters
+    from pdt.data.procedural_garments import garment_shapes_procedural
+    from pdt.geometry.densify import densify
+    from pdt.geometry.io import Mesh, save_mesh, save_points_ply
+    from pdt.lines.polyline_io import write_polylines
+    from pdt.viz.render import compare
+    from pdt.viz.viewer import view
+
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise PdtError(f"-o {out}: exists and is not a folder")
+    inputs = out / "inputs"
+    inputs.mkdir(parents=True, exist_ok=True)
+    say = (lambda *x: None) if a.quiet else (lambda msg: print(msg, flush=True))
+    written, figures = [], []
+    t0 = time.time()
+
+    # 1. remeshing: an artist-like low-poly shape, densified into a dense triangle soup-free mesh
+    low = artist_shapes(1, DEMO_SEEDS["remesh"])[0]
+    dv, df = densify(low.vertices, low.faces, resolution=96)
+    dense = inputs / "dense_shape.obj"
+    save_mesh(dense, Mesh(dv, df))
+    say(f"[1/3] remesh {dense.name} ({len(df)} faces; the low-poly original has {len(low.vertices)} vertices) "
+        "with the built-in remeshing model")
+    model = api.load(builtin_checkpoint("remesh"))
+    res = api.remesh(model, Mesh(dv, df), steps=a.steps, progress=not a.quiet)
+    remeshed = out / "remeshed.obj"
+    save_points_ply(remeshed.with_suffix(".keypoints.ply"), res.keypoints)
+    save_mesh(remeshed, res.mesh)
+    written += [dense, remeshed, remeshed.with_suffix(".keypoints.ply")]
+    figures.append((f"remesh: {len(res.mesh.faces)} faces", [str(remeshed)]))
+    say(f"      -> {len(res.keypoints)} keypoints, {len(res.mesh.vertices)} vertices, {len(res.mesh.faces)} faces")
+
+    # 2. rigging: a procedural biped never used in training (training uses characters of seed 0)
+    (shape, _), = characters(1, 1_000_000 + DEMO_SEEDS["rig"], kinds=["biped"])
+    char = inputs / "character.obj"
+    save_mesh(char, Mesh(shape.vertices, shape.faces))
+    say(f"[2/3] rig {char.name} ({len(shape.faces)} faces) with the built-in joints model")
+    model = api.load(builtin_checkpoint("rig"))
+    rr = api.rig(model, Mesh(shape.vertices, shape.faces), steps=a.steps, progress=not a.quiet)
+    rigged = out / "character_rigged.glb"
+    save_points_ply(rigged.with_suffix(".joints.ply"), rr.joints)
+    written += [char, *write_rig(rr, rigged), rigged.with_suffix(".joints.ply")]
+    figures.append((f"rig: {len(rr.joints)} joints", [str(rigged)]))
+    say(f"      -> {len(rr.joints)} joints, {len(rr.rig.bones)} bones, root {rr.rig.names[rr.rig.root]!r}")
+
+    # 3. feature lines: a procedural garment never used in training
+    g = garment_shapes_procedural(1, 1_000_000 + DEMO_SEEDS["lines"])[0]
+    garment = inputs / "garment.obj"
+    save_mesh(garment, Mesh(g.vertices, g.faces))
+    say(f"[3/3] feature lines of {garment.name} ({len(g.faces)} faces) with the built-in lines model")
+    model = api.load(builtin_checkpoint("lines"))
+    lr = api.extract_lines(model, Mesh(g.vertices, g.faces), steps=a.steps, progress=not a.quiet)
+    lines = out / "garment_lines.obj"
+    save_points_ply(lines.with_suffix(".points.ply"), lr.points)
+    write_polylines(lines, lr.polylines)
+    written += [garment, lines, lines.with_suffix(".points.ply")]
+    figures.append((f"lines: {len(lr.polylines)} polylines", [str(garment), str(lines)]))
+    say(f"      -> {len(lr.points)} line points, {len(lr.polylines)} polylines")
+
+    page = view([str(remeshed), str(rigged), str(garment), str(lines)], out / "demo.html", title="pdt demo")
+    pic = compare([(f"input: {dense.name}", [str(dense)])] + figures, out / "demo.png", size=(1600, 420))
+    print(f"done in {time.time() - t0:.0f} s. Open {page} in a browser (no network needed); picture: {pic}")
+    print("outputs:\n  " + "\n  ".join(str(x) for x in [*written, page, pic]))
+    return 0
+
+
+def _demo_train(a: argparse.Namespace) -> int:
     from pdt import api
     from pdt.config import load_config
     from pdt.data.procedural import procedural_shapes
@@ -98,6 +179,21 @@ def _demo(a: argparse.Namespace) -> int:
     return 0
 
 
+def _task_model(a: argparse.Namespace, task: str):
+    """--checkpoint, else the built-in model of `task`; refused when trained for another task."""
+    from pdt import api
+    from pdt.checkpoints import builtin_checkpoint, check_task
+
+    if not a.checkpoint:
+        a.checkpoint = builtin_checkpoint(task)
+        if not a.quiet:
+            print(f"note: no --checkpoint: using the built-in one ({a.checkpoint.name}; its scores are in the "
+                  "README)", file=sys.stderr)
+    model = api.load(a.checkpoint, device=a.device)
+    check_task(model, task, a.checkpoint)
+    return model
+
+
 def _remesh(a: argparse.Namespace) -> int:
     from pdt import api
     from pdt.apps.remesh import remesh
@@ -110,16 +206,7 @@ def _remesh(a: argparse.Namespace) -> int:
     keypoints = None
     if a.keypoints:
         keypoints = load_mesh(a.keypoints).vertices if not a.keypoints.endswith(".ply") else load_points_ply(a.keypoints)[0]
-    model = None
-    if keypoints is None:
-        if not a.checkpoint:
-            from pdt.checkpoints import builtin_checkpoint
-
-            a.checkpoint = builtin_checkpoint("remesh")
-            if not a.quiet:
-                print(f"note: no --checkpoint: using the built-in one ({a.checkpoint.name}; its scores are in the "
-                      "README)", file=sys.stderr)
-        model = api.load(a.checkpoint, device=a.device)
+    model = _task_model(a, "remesh") if keypoints is None else None
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
                  min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
                  corners=not a.all_keypoints, progress=not a.quiet)
@@ -149,9 +236,9 @@ def _rig(a: argparse.Namespace) -> int:
     joints = None
     if a.joints:
         joints = load_points_ply(a.joints)[0] if a.joints.lower().endswith(".ply") else load_mesh(a.joints).vertices
-    model = api.load(a.checkpoint, device=a.device) if a.checkpoint and joints is None else None
+    model = _task_model(a, "rig") if joints is None else None
     res = rig(mesh, model=model, joints=joints, num_points=a.points, steps=a.steps, threshold=a.threshold,
-              seed=a.seed, weights=a.weights, progress=not a.quiet)
+              min_cluster=a.min_cluster, seed=a.seed, weights=a.weights, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     jp = out.with_suffix(".joints.ply")
@@ -180,7 +267,7 @@ def _lines(a: argparse.Namespace) -> int:
     if a.points_file:
         given = (load_points_ply(a.points_file)[0] if a.points_file.lower().endswith(".ply")
                  else load_mesh(a.points_file).vertices)
-    model = api.load(a.checkpoint, device=a.device) if a.checkpoint and given is None else None
+    model = _task_model(a, "lines") if given is None else None
     res = extract_lines(mesh, model=model, points=given, num_points=a.points, steps=a.steps, seed=a.seed,
                         progress=not a.quiet)
     for note in res.notes:
@@ -205,7 +292,9 @@ def _view(a: argparse.Namespace) -> int:
 def _export(a: argparse.Namespace) -> int:
     from pdt.checkpoint import export_weights
 
-    out = export_weights(a.checkpoint, a.out, a.set)
+    if Path(a.out).resolve() == Path(a.checkpoint).resolve():
+        raise PdtError(f"-o {a.out}: the output would replace the training checkpoint it is exported from")
+    out = export_weights(a.checkpoint, a.out, a.set, half=a.half, recipe=a.recipe, data=a.data)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, EMA weights only; from "
           f"{Path(a.checkpoint).stat().st_size / 1e6:.1f} MB)")
     return 0
@@ -292,13 +381,14 @@ def build_parser() -> argparse.ArgumentParser:
         "RigNet text (+ OBJ) or JSON. The joints are also written as OUT.joints.ply."))
     g.add_argument("input")
     g.add_argument("-o", "--out", required=True, help="OUT.glb, OUT.txt (RigNet) or OUT.json")
-    g.add_argument("--checkpoint", default=None, help="a joints checkpoint (e.g. pdt train paper-joints)")
+    g.add_argument("--checkpoint", default=None, help="a joints checkpoint (default: the built-in joints model)")
     g.add_argument("--joints", default=None, help="use these joints (PLY or any point file) instead of PDT")
     g.add_argument("--format", default=None, choices=["glb", "rignet", "json"], help="default: from the suffix")
     g.add_argument("--weights", default="heat", choices=["heat", "distance"], help="skin weights (default: bone heat)")
     g.add_argument("--steps", type=int, default=None)
     g.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
     g.add_argument("--points", type=int, default=None, help="reference points N (default: the checkpoint's)")
+    g.add_argument("--min-cluster", type=int, default=None, help="smallest cluster kept as a joint (default: the checkpoint's)")
     g.add_argument("--seed", type=int, default=0)
     g.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     g.add_argument("--quiet", action="store_true")
@@ -310,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
         "or JSON, and the line points as OUT.points.ply."))
     ln.add_argument("input")
     ln.add_argument("-o", "--out", required=True, help="OUT.obj, OUT.ply or OUT.json")
-    ln.add_argument("--checkpoint", default=None, help="a lines checkpoint (e.g. pdt train paper-lines)")
+    ln.add_argument("--checkpoint", default=None, help="a lines checkpoint (default: the built-in lines model)")
     ln.add_argument("--points-file", default=None, help="connect these line points instead of running PDT")
     ln.add_argument("--points", type=int, default=None, help="reference points N (default: the checkpoint's)")
     ln.add_argument("--steps", type=int, default=None)
@@ -337,6 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
     x.add_argument("-o", "--out", required=True)
     x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="change the stored config, e.g. sample.steps=100 (the sampling defaults)")
+    x.add_argument("--half", action="store_true", help="store float16 weights (half the size; loaded as float32)")
+    x.add_argument("--recipe", default="", help="the command that trained it, recorded in the file")
+    x.add_argument("--data", default="", help="what it was trained on, recorded in the file")
     x.set_defaults(fn=_export)
 
     rd = sub.add_parser("render", help="static pictures (PNG, trajectory GIF, comparisons)", description=(
@@ -354,11 +447,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_evaluate_parser(sub)
 
-    d = sub.add_parser("demo", help="train a tiny model briefly and transform a shape", description=(
-        "The built-in default job: train the tiny preset on procedural polyhedra for MINUTES, then transform "
-        "one of them into its keypoints."))
+    d = sub.add_parser("demo", help="the three shipped models on built-in inputs (or --train: a training demo)",
+                       description=(
+        "The built-in default job: remesh a dense artist-like shape, rig a character and extract the feature lines "
+        "of a garment (all procedural, made on the spot) with the three models that ship with pdt, then write one "
+        "viewer page (demo.html) and a picture (demo.png). --train instead trains the tiny preset on procedural "
+        "polyhedra for MINUTES and transforms one of them into its keypoints."))
     d.add_argument("-o", "--out", default="pdt-out/demo")
-    d.add_argument("--minutes", type=float, default=1.0)
+    d.add_argument("--steps", type=int, default=None, help="sampling steps (default: each checkpoint's)")
+    d.add_argument("--train", action="store_true", help="the training demo instead")
+    d.add_argument("--minutes", type=float, default=1.0, help="--train: training time")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(fn=_demo)

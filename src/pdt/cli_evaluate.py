@@ -35,7 +35,18 @@ def _evaluate_joints(a: argparse.Namespace) -> int:
     from pdt.data.rigged import rigged_characters
     from pdt.evaluation.joints_eval import JointsEvalOptions, evaluate
 
-    chars = rigged_characters(a.data, split=a.split, seed=a.data_seed, test_fraction=a.test_fraction)
+    chars = []
+    if a.data:
+        chars += rigged_characters(a.data, split=a.split, seed=a.data_seed, test_fraction=a.test_fraction,
+                                   val_fraction=a.val_fraction, split_file=a.split_file)
+    if a.procedural:
+        from pdt.data.characters import characters
+
+        if a.procedural_seed == 0:
+            raise PdtError("--procedural-seed 0 is the training characters' seed (data.seed); pick another")
+        chars += [(s, r) for s, r in characters(a.procedural, a.procedural_seed)]
+    if not chars:
+        raise PdtError("give --data (rigged characters) and/or --procedural N (unseen procedural characters)")
     chars = chars[: a.limit or None]
     models = {}
     if a.checkpoint:
@@ -46,10 +57,14 @@ def _evaluate_joints(a: argparse.Namespace) -> int:
             raise PdtError(f"--regression {a.regression}: not a regression checkpoint (model.kind is "
                            f"{models['regression'].config.model.kind!r})")
     methods = list(models) + list(a.baseline or ["skeleton"])
-    o = JointsEvalOptions(num_points=a.points, steps=a.steps, seed=a.seed, tolerance=a.tolerance)
+    o = JointsEvalOptions(num_points=a.points, steps=a.steps, seed=a.seed, tolerance=a.tolerance,
+                          extra_tolerances=tuple(a.tight or ()), threshold=a.threshold, min_cluster=a.min_cluster)
     report = Path(a.out)
     report.parent.mkdir(parents=True, exist_ok=True)
-    means = evaluate(chars, methods, models, o, report, progress=not a.quiet, source=str(a.data))
+    source = ", ".join(x for x in (f"{a.data}" + (f" ({a.split} of {a.split_file})" if a.split_file else "")
+                                   if a.data else "", f"{a.procedural} procedural characters of seed "
+                                   f"{a.procedural_seed}" if a.procedural else "") if x)
+    means = evaluate(chars, methods, models, o, report, progress=not a.quiet, source=source)
     print(report.read_text())
     print(f"wrote {report} and {report.with_suffix('.csv')} ({len(chars)} characters, methods {', '.join(means)})")
     return 0
@@ -108,18 +123,29 @@ def add_evaluate_parser(sub) -> None:
         "Predict the joints of every rigged character in --data with PDT (given --checkpoint), the feed-forward "
         "regression baseline (given --regression) and the classical skeleton baseline, and write a Table-2-like "
         "markdown report with a per-shape CSV beside it."))
-    ej.add_argument("--data", required=True, help="folder of glTF skins, or a ModelsResource-RigNetv1 folder")
+    ej.add_argument("--data", default=None, help="folder of glTF skins, or a ModelsResource-RigNetv1 folder")
+    ej.add_argument("--split-file", default=None,
+                    help="a fixed split (a shipped name such as rigs-v1, or a JSON file) instead of the hash split")
+    ej.add_argument("--procedural", type=int, default=0, metavar="N",
+                    help="also evaluate N procedural characters of --procedural-seed (never 0, the training seed)")
+    ej.add_argument("--procedural-seed", type=int, default=1000)
     ej.add_argument("--split", default="all", choices=["train", "val", "test", "all"],
                     help="RigNet layout: which split file; a glTF folder: the fixed-seed hash split that "
                          "training uses (data.seed, data.test_fraction); default: every character")
     ej.add_argument("--test-fraction", type=float, default=0.1, help="glTF folder: as data.test_fraction in training")
     ej.add_argument("--data-seed", type=int, default=0, help="glTF folder: as data.seed in training")
+    ej.add_argument("--val-fraction", type=float, default=0.0, help="glTF folder: as data.val_fraction in training")
     ej.add_argument("--checkpoint", default=None, help="a PDT joints checkpoint")
     ej.add_argument("--regression", default=None, help="a checkpoint trained with model.kind=regression")
-    ej.add_argument("--baseline", action="append", choices=["skeleton"], help="classical baselines (default: skeleton)")
+    ej.add_argument("--baseline", action="append", choices=["skeleton", "teasar"],
+                    help="classical baselines (default: skeleton; teasar needs the skeletor extra)")
     ej.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
     ej.add_argument("--limit", type=int, default=0, help="evaluate only the first K characters")
     ej.add_argument("--tolerance", type=float, default=0.1, help="Hungarian hit radius (unit-box frame)")
+    ej.add_argument("--tight", type=float, nargs="*", default=[0.05],
+                    help="also report IoU, precision and recall at these radii (default 0.05)")
+    ej.add_argument("--threshold", type=float, default=None, help="PDT clustering radius (default: the checkpoint's)")
+    ej.add_argument("--min-cluster", type=int, default=None, help="PDT smallest cluster (default: the checkpoint's)")
     ej.add_argument("--points", type=int, default=None)
     ej.add_argument("--steps", type=int, default=None)
     ej.add_argument("--seed", type=int, default=0)

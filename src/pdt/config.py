@@ -208,9 +208,14 @@ class SampleConfig:
     sga_exact: bool = False  # gradient through the network (True) or Jacobian-free (False)
     threshold: float = 0.02  # clustering radius tau (unit-box frame)
     min_cluster: int = 1
+    # feature lines: keep a transformed point only with at least line_neighbours others within
+    # line_radius (unit-box frame; pdt.apps.lines.density_filter). 0: keep every point (the paper).
+    line_radius: float = 0.01
+    line_neighbours: int = 0
 
     def validate(self) -> None:
         _check(self.sampler in ("ddpm", "ddim"), "sample.sampler must be ddpm or ddim")
+        _check(self.line_radius > 0 and self.line_neighbours >= 0, "sample.line_radius > 0, sample.line_neighbours >= 0")
         _check(self.steps >= 0, "sample.steps must be >= 0")
         _check(self.sga in ("surface", "inward", "none"), "sample.sga must be surface, inward or none")
         _check(self.sga_rho >= 0 and 0 <= self.sga_start <= 1, "sample.sga_rho >= 0, sample.sga_start in [0, 1]")

@@ -27,10 +27,24 @@ class LinesResult:
     notes: list[str] = field(default_factory=list)
 
 
+def density_filter(points: np.ndarray, radius: float, neighbours: int) -> np.ndarray:
+    """The points (unit-box frame) with at least `neighbours` others within `radius`: a point that
+    reached a line has the other points of that line around it, one left stranded between lines has
+    few (not in the paper; neighbours = 0 keeps every point)."""
+    from scipy.spatial import cKDTree
+
+    if neighbours <= 0 or len(points) == 0:
+        return points
+    counts = np.array([len(x) - 1 for x in cKDTree(points).query_ball_point(points, radius)])
+    return points[counts >= neighbours]
+
+
 def extract_lines(mesh: Mesh, *, model=None, points: np.ndarray | None = None, num_points: int | None = None,
                   steps: int | None = None, seed: int = 0, dedupe: float = DEDUPE, progress: bool = False,
-                  **polyline_options) -> LinesResult:
-    """Feature lines of `mesh` from a lines model, or from given line `points` (M, 3)."""
+                  neighbours: int | None = None, radius: float | None = None, **polyline_options) -> LinesResult:
+    """Feature lines of `mesh` from a lines model, or from given line `points` (M, 3).
+    PDT's points go through `density_filter(radius, neighbours)` first (default: the checkpoint's
+    sample.line_radius and sample.line_neighbours); given points are used as they are."""
     from pdt.geometry.normalize import fit_unit_box
 
     notes: list[str] = []
@@ -41,15 +55,22 @@ def extract_lines(mesh: Mesh, *, model=None, points: np.ndarray | None = None, n
 
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", seed=seed, progress=progress)
         points, notes = res.points, list(res.notes)
+        sc = model.config.sample
+        k = sc.line_neighbours if neighbours is None else int(neighbours)
+        r = sc.line_radius if radius is None else float(radius)
+    else:
+        k, r = 0, 0.0
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if not np.all(np.isfinite(points)):
         raise PdtError("line points must be finite")
-    if len(points) < 2:
-        raise PdtError(f"only {len(points)} line points: nothing to connect")
     norm = fit_unit_box(mesh.vertices)
-    unit = dedupe_points(norm.apply(points), dedupe)
+    raw = points
+    unit = density_filter(norm.apply(points), r, k)
+    if len(unit) < 2:
+        raise PdtError(f"only {len(unit)} line points: nothing to connect")
+    unit = dedupe_points(unit, dedupe)
     lines = extract_polylines(unit, **polyline_options)
     out = [Polyline(norm.undo(pl.points), pl.closed) for pl in lines]
     if not out:
         notes.append("no polyline was long enough to keep (are the points on lines? is the checkpoint trained?)")
-    return LinesResult(norm.undo(unit), out, points, notes)
+    return LinesResult(norm.undo(unit), out, raw, notes)

@@ -7,6 +7,8 @@ deforming joints with near-duplicates merged (0.0025). Methods:
               checkpoint trained with model.kind=regression on the same data);
   skeleton    classical curve-skeleton joints (branch points, end points and points along the
               branches; see pdt.rigging.baselines).
+  teasar      TEASAR's curve skeleton (skeletor, the optional GPL extra pdt[skeletor]), its joints
+              taken the same way.
 Bones: PDT and regression joints are connected by pdt's skeleton assembly; the skeleton baseline
 has its own bones; the ground truth bones are the rig's hierarchy. All distances in the unit-box
 frame of the character's mesh.
@@ -25,7 +27,8 @@ from pdt.evaluation.report import write_report
 
 
 METRICS = ("CD-J2J", "CD-J2B", "CD-B2B", "IoU", "precision", "recall", "#joints", "#true")
-METHODS = ("pdt", "regression", "skeleton")
+TIGHT = ("IoU", "precision", "recall")  # repeated at each extra tolerance as "IoU@0.05", ...
+METHODS = ("pdt", "regression", "skeleton", "teasar")
 
 
 @dataclass
@@ -34,6 +37,9 @@ class JointsEvalOptions:
     steps: int | None = None
     seed: int = 0
     tolerance: float = 0.1  # Hungarian hit radius (method notes)
+    extra_tolerances: tuple[float, ...] = (0.05,)  # IoU/precision/recall also reported at these radii
+    threshold: float | None = None  # clustering radius (default: the checkpoint's)
+    min_cluster: int | None = None  # smallest cluster kept (default: the checkpoint's)
     skeleton_method: str = "wavefront"
     figures: int = 3  # pictures (truth and every method) for the first K characters
 
@@ -53,15 +59,16 @@ def predict(method: str, shape, models: dict, o: JointsEvalOptions) -> tuple[np.
         from pdt.rigging.skeleton import connect_joints
 
         res = sample(models[method], mesh, num_points=o.num_points, steps=o.steps,
-                     sga="inward" if method == "pdt" else "none", seed=o.seed)
+                     sga="inward" if method == "pdt" else "none", seed=o.seed, threshold=o.threshold,
+                     min_cluster=o.min_cluster)
         if not len(res.structure):
             return res.structure, None
         rig = connect_joints(res.structure, shape.vertices, shape.faces)  # joints come back in tree (BFS) order
         return rig.joints, rig.bones
-    if method == "skeleton":
+    if method in ("skeleton", "teasar"):
         from pdt.rigging.baselines import skeletonize_joints
 
-        return skeletonize_joints(shape.vertices, shape.faces, method=o.skeleton_method)
+        return skeletonize_joints(shape.vertices, shape.faces, method=o.skeleton_method if method == "skeleton" else "teasar")
     raise PdtError(f"unknown joints method {method!r}; use one of {', '.join(METHODS)}")
 
 
@@ -71,6 +78,9 @@ def measure(joints: np.ndarray, bones: np.ndarray | None, shape, rig, o: JointsE
     m = joint_metrics(joints, shape.targets, tolerance=o.tolerance)
     out = {"CD-J2J": m["CD-J2J"], "IoU": m["IoU"], "precision": m["precision"], "recall": m["recall"],
            "#joints": float(len(joints)), "#true": float(len(shape.targets))}
+    for tol in o.extra_tolerances:
+        mt = joint_metrics(joints, shape.targets, tolerance=tol)
+        out.update({f"{k}@{tol:g}": mt[k] for k in TIGHT})
     gj, gb = _gt_bones(rig)
     if bones is not None and len(bones) and len(gb):
         b = bone_metrics(joints, bones, gj, gb)
@@ -102,14 +112,20 @@ def evaluate(characters: list, methods: list[str], models: dict, o: JointsEvalOp
                                           size=(300 * len(panels), 340), ncols=len(panels), view="iso", wireframe=False))
     if not rows:
         raise PdtError(f"no character could be evaluated; first problem: {next(iter(skipped.values()), 'none')}")
+    metrics = metric_names(o)
     means = {}
     for m in methods:
         mine = [r for r in rows if r["method"] == m]
         if mine:
             means[m] = {k: float(np.nanmean([r[k] for r in mine])) if not all(math.isnan(r[k]) for r in mine)
-                        else float("nan") for k in METRICS}
-    write_report(report, _markdown(means, len(characters), o, report.with_suffix(".csv").name, source), rows, METRICS, pictures, skipped)
+                        else float("nan") for k in metrics}
+    write_report(report, _markdown(means, len(characters), o, report.with_suffix(".csv").name, source), rows, metrics,
+                 pictures, skipped)
     return means
+
+
+def metric_names(o: JointsEvalOptions) -> tuple[str, ...]:
+    return METRICS + tuple(f"{k}@{tol:g}" for tol in o.extra_tolerances for k in TIGHT)
 
 
 def _skeleton_scene(shape, joints, bones):
@@ -137,9 +153,13 @@ def _fmt(k: str, v: float) -> str:
 def _markdown(means: dict, n: int, o: JointsEvalOptions, csv_name: str, source: str) -> str:
     from pdt.evaluation.joint_metrics import CONVENTIONS
 
-    head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
-    body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
+    metrics = metric_names(o)
+    head = "| method | " + " | ".join(metrics) + " |\n|---|" + "---|" * len(metrics) + "\n"
+    body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in metrics) + " |\n" for m, v in means.items())
     return (f"# Joint prediction evaluation ({n} characters{', ' + source if source else ''})\n\n"
             f"Conventions: {CONVENTIONS} Ground truth: the deforming joints, merged within 0.0025; hits at "
-            f"{o.tolerance} by Hungarian matching. Means over characters (CD-J2B/B2B over those with bones). "
+            f"{o.tolerance} by Hungarian matching (columns @r: hits within r). Clustering: threshold "
+            f"{o.threshold if o.threshold is not None else 'of the checkpoint'}, min cluster "
+            f"{o.min_cluster if o.min_cluster is not None else 'of the checkpoint'}; sampling steps "
+            f"{o.steps or 'of the checkpoint'}; reference points {o.num_points or 'of the checkpoint'}. Means over characters (CD-J2B/B2B over those with bones). "
             f"Per-shape values: {csv_name}.\n\n" + head + body)

@@ -1,0 +1,139 @@
+"""Tune a joints or lines model's inference settings on VALIDATION shapes only.
+
+Every validation shape is transformed once per (N reference points, sampling steps); the
+transformed points are then post-processed with every setting of the grid, so the grid costs
+almost nothing beyond the sampling. The test split is never read here.
+
+joints: val = the `val` part of a fixed split of rigged characters (--data, --split-file) plus
+        --procedural unseen procedural characters (seed --procedural-seed); grid = clustering
+        threshold x min cluster size; scored by IoU / precision / recall at 0.1 and 0.05.
+lines:  val = --procedural unseen procedural garments (seed --procedural-seed; the 12 shared
+        GarmentCode garments are the test set and are never read here); grid = the density
+        filter (keep a line point with at least K others within R, see pdt.apps.lines); scored by
+        F at 0.01 and 0.02.
+
+Prints one table per (N, steps) and the best setting by the mean of the two headline scores, and
+writes nothing but stdout (tee it into benchmarks/results/).
+
+    python benchmarks/clustering_tuning.py joints CKPT --data ../shared/data/rigs --split-file rigs-v1 \
+        --procedural 10 --points 512 1024 --steps 100 1000
+    python benchmarks/clustering_tuning.py lines CKPT --procedural 12 --points 1024 2048 4096 --steps 100
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import print_header  # noqa: E402
+
+from pdt import api  # noqa: E402
+from pdt.geometry.io import Mesh  # noqa: E402
+
+
+def joints_shapes(a):
+    from pdt.data.characters import characters
+    from pdt.data.rigged import rigged_characters
+
+    real = [s for s, _ in rigged_characters(a.data, split="val", split_file=a.split_file)] if a.data else []
+    proc = [s for s, _ in characters(a.procedural, a.procedural_seed)] if a.procedural else []
+    return {"real val": real, "procedural val": proc}
+
+
+def lines_shapes(a):
+    from pdt.data.procedural_garments import garment_shapes_procedural
+
+    return {"procedural val": garment_shapes_procedural(a.procedural, a.procedural_seed)}
+
+
+def joints_scores(pts, shape, setting):
+    from pdt.evaluation.joint_metrics import joint_metrics
+    from pdt.geometry.clustering import cluster
+
+    thr, minc = setting
+    c = cluster(pts, thr, minc).centroids
+    m1, m5 = joint_metrics(c, shape.targets, 0.1), joint_metrics(c, shape.targets, 0.05)
+    return {"IoU": m1["IoU"], "P": m1["precision"], "R": m1["recall"], "IoU@.05": m5["IoU"],
+            "P@.05": m5["precision"], "#j": float(len(c)), "#true": float(len(shape.targets))}
+
+
+def lines_scores(pts, shape, setting):
+    from pdt.apps.lines import density_filter, dedupe_points
+    from pdt.evaluation.line_metrics import line_metrics
+
+    radius, k = setting
+    kept = dedupe_points(density_filter(pts, radius, k), 0.002) if k else dedupe_points(pts, 0.002)
+    m = line_metrics(kept, shape.targets, (0.01, 0.02))
+    return {"F@.01": m["F@0.01"], "P@.01": m["precision@0.01"], "R@.01": m["recall@0.01"], "F@.02": m["F@0.02"],
+            "#pts": float(len(kept))}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("task", choices=["joints", "lines"])
+    ap.add_argument("checkpoint")
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--split-file", default="rigs-v1")
+    ap.add_argument("--procedural", type=int, default=10)
+    ap.add_argument("--procedural-seed", type=int, default=2001)
+    ap.add_argument("--points", type=int, nargs="+", default=[512])
+    ap.add_argument("--steps", type=int, nargs="+", default=[100])
+    ap.add_argument("--thresholds", type=float, nargs="+", default=[0.01, 0.015, 0.02, 0.03, 0.04])
+    ap.add_argument("--min-cluster", type=float, nargs="+", default=[1, 2, 4, 8, 16, 32],
+                    help="joints: smallest cluster, as a count at N = 512 (scaled by N / 512)")
+    ap.add_argument("--radii", type=float, nargs="+", default=[0.005, 0.01])
+    ap.add_argument("--neighbours", type=int, nargs="+", default=[0, 2, 4, 8])
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    print_header(f"{a.task} inference tuning on validation shapes: {a.checkpoint}")
+    model = api.load(a.checkpoint)
+    print(f"checkpoint step {model.step}, trained N = {model.config.data.num_points}")
+    groups = joints_shapes(a) if a.task == "joints" else lines_shapes(a)
+    score = joints_scores if a.task == "joints" else lines_scores
+    head = ("IoU", "P") if a.task == "joints" else ("F@.01", "F@.02")
+    sga = "inward" if a.task == "joints" else "surface"
+    for n, steps in itertools.product(a.points, a.steps):
+        if a.task == "joints":
+            grid = [(t, max(1, int(round(m * n / 512)))) for t in a.thresholds for m in a.min_cluster]
+        else:
+            grid = [(r, k) for r in a.radii for k in a.neighbours if k or r == a.radii[0]]
+        t0, results = time.time(), {}
+        for name, shapes in groups.items():
+            rows = []
+            for shape in shapes:
+                res = api.sample(model, Mesh(shape.vertices, shape.faces), num_points=n, steps=steps, sga=sga,
+                                 seed=a.seed)
+                rows.append([score(res.points, shape, g) for g in grid])
+            results[name] = rows
+        per = (time.time() - t0) / max(1, sum(len(s) for s in groups.values()))
+        print(f"\n## N = {n}, {steps} steps ({per:.1f} s a shape to sample)")
+        results = {name: rows for name, rows in results.items() if rows}
+        keys = list(next(iter(results.values()))[0][0].keys())
+        print("| setting | " + " | ".join(f"{g}: {k}" for g in results for k in keys) + " |")
+        print("|---|" + "---|" * (len(keys) * len(results)))
+        best, best_val, best_iou, best_iou_val = None, -1.0, None, -1.0
+        for i, g in enumerate(grid):
+            cells, main = [], []
+            for name, rows in results.items():
+                mean = {k: float(np.mean([r[i][k] for r in rows])) for k in keys}
+                cells += [f"{mean[k]:.1f}" if k.startswith("#") else f"{mean[k]:.3f}" for k in keys]
+                main.append(np.mean([mean[h] for h in head]))
+            print(f"| {g} | " + " | ".join(cells) + " |")
+            first = {k: float(np.mean([r[i][k] for r in next(iter(results.values()))])) for k in keys}
+            if main[0] > best_val:  # the first group (real val where there is one) decides
+                best, best_val = g, main[0]
+            if a.task == "joints" and first["P"] >= 0.75 and first["IoU"] > best_iou_val:
+                best_iou, best_iou_val = g, first["IoU"]
+        print(f"best on {next(iter(results))} by mean of {' and '.join(head)}: {best} ({best_val:.3f})")
+        if a.task == "joints":
+            print(f"best IoU on {next(iter(results))} with precision >= 0.75: {best_iou} ({best_iou_val:.3f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
