@@ -97,6 +97,7 @@ def main() -> int:
     score = joints_scores if a.task == "joints" else lines_scores
     head = ("IoU", "P") if a.task == "joints" else ("F@.01", "F@.02")
     sga = "inward" if a.task == "joints" else "surface"
+    sharp_done = False
     for n, steps in itertools.product(a.points, a.steps):
         if a.task == "joints":
             grid = [(t, max(1, int(round(m * n / 512)))) for t in a.thresholds for m in a.min_cluster]
@@ -111,6 +112,16 @@ def main() -> int:
                 rows.append([score(res.points, shape, g) for g in grid])
             results[name] = rows
         per = (time.time() - t0) / max(1, sum(len(s) for s in groups.values()))
+        if a.task == "lines" and not sharp_done:  # the classical baseline on the same shapes, once
+            from pdt.evaluation.line_metrics import line_metrics
+            from pdt.lines.baselines import sharp_edge_lines
+
+            sharp_done = True
+            for name, shapes in groups.items():
+                ms = [line_metrics(sharp_edge_lines(s.vertices, s.faces, angle_deg=30.0, samples=2048, rng=a.seed),
+                                   s.targets, (0.01, 0.02)) for s in shapes]
+                print(f"\nsharp baseline on {name}: F@.01 {np.mean([m['F@0.01'] for m in ms]):.3f}, "
+                      f"F@.02 {np.mean([m['F@0.02'] for m in ms]):.3f}")
         print(f"\n## N = {n}, {steps} steps ({per:.1f} s a shape to sample)")
         results = {name: rows for name, rows in results.items() if rows}
         keys = list(next(iter(results.values()))[0][0].keys())

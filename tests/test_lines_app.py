@@ -110,3 +110,14 @@ def test_cli_evaluate_lines_density(tmp_path, trained_lines):
     for row in ("| pdt@512 |", "| pdt@1024 |", "| sharp |"):
         assert row in text
     assert "F@0.01" in text
+
+
+def test_density_filter_drops_stranded_points():
+    from pdt.apps.lines import density_filter
+
+    rng = np.random.default_rng(0)
+    line = np.stack([np.linspace(-0.4, 0.4, 400), np.zeros(400), np.zeros(400)], 1)
+    stray = rng.uniform(-0.5, 0.5, (20, 3)) + [0, 0.2, 0]
+    kept = density_filter(np.vstack([line, stray]), 0.01, 2)
+    assert len(kept) == 400 and np.allclose(kept, line)
+    assert len(density_filter(np.vstack([line, stray]), 0.01, 0)) == 420  # 0: off

@@ -187,6 +187,21 @@ def test_cli_evaluate_joints(tmp_path, trained_joints, capsys):
 
 
 @needs_rigs
+def test_cli_evaluate_joints_split_file_procedural_and_tight_tolerance(tmp_path, trained_joints, capsys):
+    """--split-file picks the fixed split's part, --procedural adds unseen procedural characters, the
+    report carries the 0.05 columns and the clustering settings it used."""
+    report = tmp_path / "joints.md"
+    assert main(["evaluate", "joints", "--data", str(RIGS), "--split-file", "rigs-v1", "--split", "val",
+                 "--procedural", "1", "--procedural-seed", "77", "--checkpoint", str(trained_joints[0]),
+                 "--steps", "20", "--threshold", "0.03", "--min-cluster", "2", "-o", str(report), "--quiet"]) == 0
+    text = report.read_text()
+    assert "IoU@0.05" in text and "val of rigs-v1" in text and "threshold 0.03, min cluster 2" in text
+    rows = report.with_suffix(".csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 11  # 10 val characters + 1 procedural, pdt and skeleton
+    assert main(["evaluate", "joints", "--procedural", "1", "--procedural-seed", "0", "-o", str(report), "--quiet"]) == 1
+
+
+@needs_rigs
 def test_cli_evaluate_joints_with_regression_baseline(tmp_path, capsys):
     """The paper's feed-forward baseline: the same PVCNN encoder regressing F(p), trained on the same
     data (model.kind=regression), evaluated through the same harness and clustering."""

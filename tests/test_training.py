@@ -201,3 +201,41 @@ def test_export_keeps_the_ema_weights_and_refuses_resume(tmp_path):
                         str(tmp_path / "x.safetensors")], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode != 0 and "no such file" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.safetensors").exists()
+
+
+def test_export_half_with_provenance_and_snapshots(tmp_path):
+    """--half stores float16 (loaded back as float32, outputs within float16 rounding); the file
+    records recipe, data, step, wall time and final loss from the run's log; snapshots are kept;
+    NaN weights and -o equal to the source are refused."""
+    from pdt.checkpoint import checkpoint_info, export_weights, load_checkpoint, save_checkpoint
+
+    cfg = load_config("tiny", SMALL + ["train.steps=4", "train.save_every=2", "train.snapshots=true", "train.log_every=1"])
+    src = Trainer(cfg, tmp_path / "run", progress=False).fit()
+    assert (tmp_path / "run" / "checkpoint-step2.safetensors").is_file()
+    assert (tmp_path / "run" / "checkpoint-step4.safetensors").is_file()
+    dst = export_weights(tmp_path / "run" / "checkpoint-step2.safetensors", tmp_path / "h.safetensors", half=True,
+                         recipe="pdt train tiny --set train.steps=2", data="procedural")
+    _, tensors, _ = load_checkpoint(dst)
+    assert all(v.dtype == torch.float16 for v in tensors.values() if v.is_floating_point())
+    info = checkpoint_info(dst)
+    assert info["step"] == 2 and info["loss_at_step"] == 2 and info["precision"] == "float16"
+    assert info["recipe"].startswith("pdt train") and info["data"] == "procedural" and info["wall_s"] > 0
+    full, half = api.load(tmp_path / "run" / "checkpoint-step2.safetensors"), api.load(dst)
+    assert next(half.denoiser.parameters()).dtype == torch.float32
+    x = torch.randn(1, 64, 3)
+    ref, nrm = torch.rand(1, 64, 3) - 0.5, torch.nn.functional.normalize(torch.randn(1, 64, 3), dim=-1)
+    with torch.no_grad():
+        ya = full.denoiser(x, torch.tensor([500]), ref=ref, normals=nrm)
+        yb = half.denoiser(x, torch.tensor([500]), ref=ref, normals=nrm)
+    assert torch.allclose(ya, yb, atol=2e-2) and not torch.equal(ya, yb)
+    c, t, s = load_checkpoint(src)
+    t = {k: (v * float("nan") if k.startswith("ema.") and v.is_floating_point() else v) for k, v in t.items()}
+    save_checkpoint(tmp_path / "nan.safetensors", c, t, s)
+    with pytest.raises(PdtError, match="NaN"):
+        export_weights(tmp_path / "nan.safetensors", tmp_path / "n.safetensors")
+    assert not (tmp_path / "n.safetensors").exists()
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+    before = Path(src).read_bytes()
+    r = subprocess.run([sys.executable, "-m", "pdt.cli", "export", str(src), "-o", str(src)], capture_output=True,
+                       text=True, env=env, timeout=300)
+    assert r.returncode == 1 and "would replace" in r.stderr and Path(src).read_bytes() == before

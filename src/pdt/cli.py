@@ -73,7 +73,7 @@ def write_transform(res, out: Path, extra: dict | None = None) -> list[Path]:
     return paths
 
 
-DEMO_SEEDS = {"remesh": 3, "rig": 12, "lines": 5}  # the built-in inputs (procedural, made on the spot)
+DEMO_SEEDS = {"remesh": 7, "rig": 12, "lines": 5}  # the built-in inputs (procedural, made on the spot)
 
 
 def _demo(a: argparse.Namespace) -> int:

@@ -172,6 +172,9 @@ class TrainConfig:
     # (for quality-against-steps curves and for shipping an earlier step of a constant-LR run)
     snapshots: bool = False
     max_minutes: float = 0.0  # stop early after this wall time (0: no limit); the step is recorded
+    # fine-tuning: start from the EMA weights of this checkpoint (a training or an exported one, of the
+    # same model config) instead of a random init; the optimiser and the step count start afresh
+    init: str = ""
     tensorboard: bool = False
     # uniform (the paper) | min-snr (weights min(SNR, snr_gamma) / SNR) | precond (with
     # model.output=ref-precond: every step's head target gets the same weight, as in EDM)

@@ -169,6 +169,11 @@ class Trainer:
         self.step = 0
         if cfg.train.precision == "bfloat16" and self.device.type == "cpu":
             _prepare_fused_attention(progress and self.rank == 0)
+        if cfg.train.init and not resume:
+            _, tensors, _ = load_checkpoint(cfg.train.init)
+            weights = split_prefix(tensors, "ema.")
+            load_weights(self.model, weights, cfg.train.init, cfg.preset)
+            load_weights(self.ema, weights, cfg.train.init, cfg.preset)
         if resume:
             path = self.out_dir / CHECKPOINT_NAME
             if not path.exists():

@@ -1,0 +1,52 @@
+"""Fixed data splits (pdt.data.splits): the shipped rigs-v1 split, its rule, and its use in training
+and evaluation."""
+import json
+from pathlib import Path
+
+import pytest
+
+from pdt.data.splits import draw_split, family, load_split, split_names
+from pdt.errors import PdtError
+
+RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
+
+
+def test_rigs_v1_parts_are_disjoint_and_keep_families_together():
+    s = load_split("rigs-v1")
+    assert (len(s["train"]), len(s["val"]), len(s["test"])) == (38, 10, 22)
+    side = {n: part for part, names in s.items() for n in names}
+    assert len(side) == 70
+    fams = {}
+    for n, part in side.items():
+        fams.setdefault(family(n), set()).add(part)
+    assert all(len(parts) == 1 for parts in fams.values())
+    assert side["quaternius_glb/platformer_game_pack/Character"] == side["quaternius_glb/platformer_game_pack/Character_Gun"]
+
+
+def test_rigs_v1_is_what_its_rule_draws():
+    """The committed file is the output of the rule it states, so nobody can have edited it by hand."""
+    s = load_split("rigs-v1")
+    names = sorted(n for part in s.values() for n in part)
+    assert draw_split(names, n_test=22, n_val=10, salt="pdt-rigs-v1") == {k: sorted(v) for k, v in s.items()}
+
+
+def test_split_files_are_checked(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"train": ["a"], "val": ["a"], "test": []}))
+    with pytest.raises(PdtError, match="both"):
+        load_split(bad)
+    with pytest.raises(PdtError, match="no split"):
+        load_split("no-such-split")
+    ok = tmp_path / "ok.json"
+    ok.write_text(json.dumps({"train": ["a", "b"], "val": [], "test": ["c"]}))
+    assert split_names(["c", "x", "b", "a"], load_split(ok), "train") == ["b", "a"]
+
+
+@pytest.mark.skipif(not (RIGS / "manifest.csv").is_file(), reason=f"shared rigs not found at {RIGS}")
+def test_rigged_loader_reads_the_split():
+    from pdt.data.rigged import find_rigged
+
+    s = load_split("rigs-v1")
+    for part in ("train", "val", "test"):
+        got = find_rigged(RIGS, part, split_file="rigs-v1")
+        assert sorted(str(p.relative_to(RIGS).with_suffix("")) for p, _ in got) == sorted(s[part])
