@@ -74,3 +74,14 @@ def root_name(kind, seed):
     (shape, truth), = characters(1, seed, kinds=[kind])
     rig = connect_joints(truth.joints, shape.vertices, shape.faces)
     return truth.names[rig.meta["source_index"][rig.root]]
+
+
+def test_root_rule_survives_joints_below_their_legs():
+    """A branch joint at the floor whose two short 'legs' run upwards is no pelvis: the rule falls
+    back to the tree centre instead of failing (it once took argmax of an empty list here)."""
+    from pdt.rigging.skeleton import _pelvis
+
+    p = np.array([[0, 0.0, 0], [0.1, 0.05, 0], [-0.1, 0.05, 0], [0, 0.5, 0], [0, 1.0, 0], [0, 1.5, 0]])
+    edges = [(0, 1, 0.1), (0, 2, 0.1), (0, 3, 0.5), (3, 4, 0.5), (4, 5, 0.5)]
+    verts = np.array([[0, -0.05, 0], [0, 1.6, 0], [0.2, 0.5, 0], [-0.2, 0.5, 0]] * 10, float)
+    assert _pelvis(p, edges, verts) is None

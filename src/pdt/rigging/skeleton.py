@@ -194,7 +194,7 @@ def _pelvis(p: np.ndarray, edges: list[tuple[int, int, float]], v: np.ndarray) -
         for w in adj[j]:
             sub = subtree(w, j)
             low = float(p[sub, 1].min())
-            if len(sub) <= max(2, LEG_SHARE * n) and low <= reach:
+            if len(sub) <= max(2, LEG_SHARE * n) and low <= reach and low < p[j, 1]:  # a leg goes down
                 legs.append(float(p[j, 1]) - low)
         if len(legs) >= 2:
             cands.append(j)
@@ -202,7 +202,7 @@ def _pelvis(p: np.ndarray, edges: list[tuple[int, int, float]], v: np.ndarray) -
     if not cands:
         return None
     drops = np.asarray(drops)
-    tied = [c for c, d in zip(cands, drops) if d >= 0.85 * drops.max()]  # a knee between touching legs loses
+    tied = [c for c, d in zip(cands, drops) if d >= 0.85 * drops.max()] or cands  # a knee between touching legs loses
     top = p[int(np.argmax(p[:, 1]))]
     far = np.linalg.norm(p[tied] - top, axis=1)
     return int(tied[int(np.argmax(far))])
