@@ -86,7 +86,7 @@ def _run_log(log: Path, step: int) -> dict[str, Any]:
         if e < last:
             wall += last
         last = e
-    return {"wall_s": round(wall + last, 1), "final_loss": float(recs[-1]["loss"]), "loss_at_step": int(recs[-1]["step"])}
+    return {"wall_s": round(wall + last, 3), "final_loss": float(recs[-1]["loss"]), "loss_at_step": int(recs[-1]["step"])}
 
 
 def _git_commit() -> str:
