@@ -318,25 +318,137 @@ def _parse_ply_header(path: Path, data: bytes, allow_lists: bool = True):
 # saving
 
 
-def atomic_write(path: str | os.PathLike, write_fn: Callable[[Path], None]) -> Path:
-    """Call `write_fn(tmp_path)` on a temporary file beside `path`, then rename it onto `path`.
+_TMP_MARK = ".pdt-tmp-"  # temporary files: .<name>.pdt-tmp-<pid>-<random><suffix>
 
-    The temporary name keeps the destination's suffix (for writers that infer the format).
-    If `write_fn` raises, the temporary file is removed, `path` is left untouched, and the
-    exception propagates. Returns `path` as a Path.
-    """
+
+def temporary_path(path: str | os.PathLike) -> Path:
+    """A new, empty temporary file beside `path`, named `.<name>.pdt-tmp-<pid>-<random><suffix>`: hidden,
+    with the destination's suffix (for writers that infer the format) and the writing process's id, so
+    that `remove_stale_temporaries` can tell a dead writer's leftovers from a live one's. Stale leftovers
+    of the same destination are removed first. PdtError when the folder is missing or not writable."""
     path = Path(path)
     if not path.parent.is_dir():
         raise PdtError(f"{path}: directory {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    remove_stale_temporaries(path.parent, path.name)
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}{_TMP_MARK}{os.getpid()}-",
+                                   suffix=path.suffix)
+    except OSError as exc:
+        raise PdtError(f"{path}: cannot write in {path.parent} ({exc.strerror or exc})") from None
     os.close(fd)
-    tmp = Path(tmp)
+    return Path(tmp)
+
+
+def remove_stale_temporaries(folder: str | os.PathLike, name: str | None = None) -> list[Path]:
+    """Remove the temporary files (see `temporary_path`) in `folder` whose writing process is gone:
+    what a killed run left behind. With `name`, only those of that destination. Returns them."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for e in entries:
+        head, mark, rest = e.name.partition(_TMP_MARK)
+        if not mark or not head.startswith(".") or (name is not None and head != f".{name}"):
+            continue
+        pid = rest.split("-", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        try:
+            os.unlink(e.path)
+            removed.append(Path(e.path))
+        except OSError:
+            pass
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+class OutputSet:
+    """All of one command's outputs, or none: inside `with OutputSet():`, every `atomic_write` leaves
+    its complete temporary file in place and registers it; leaving the block normally renames them all
+    onto their destinations, leaving it by an exception removes them (and the folders made with
+    `mkdir`), so a failure after the first output was computed leaves nothing behind."""
+
+    _active: "OutputSet | None" = None
+
+    def __init__(self) -> None:
+        self.staged: list[tuple[Path, Path]] = []
+        self.made: list[Path] = []
+
+    def mkdir(self, folder: str | os.PathLike) -> Path:
+        """Make `folder` (and missing parents), removed again if the command fails."""
+        folder = Path(folder)
+        missing = [d for d in [folder, *folder.parents] if not d.exists()]
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise PdtError(f"{folder}: cannot make the folder ({exc.strerror or exc})") from None
+        self.made += missing
+        return folder
+
+    def __enter__(self) -> "OutputSet":
+        if OutputSet._active is not None:
+            raise RuntimeError("OutputSet blocks do not nest")
+        OutputSet._active = self
+        return self
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        OutputSet._active = None
+        if kind is None:
+            try:
+                for tmp, path in self.staged:
+                    os.replace(tmp, path)
+                return False
+            except OSError as e:
+                self._rollback()
+                raise PdtError(f"cannot write the outputs ({e.strerror or e}: {e.filename})") from None
+        self._rollback()
+        return False
+
+    def _rollback(self) -> None:
+        for tmp, _ in self.staged:
+            Path(tmp).unlink(missing_ok=True)
+        for d in self.made:  # deepest first
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+
+
+def atomic_write(path: str | os.PathLike, write_fn: Callable[[Path], None]) -> Path:
+    """Call `write_fn(tmp_path)` on a temporary file beside `path` (`temporary_path`), then rename it
+    onto `path`; inside an `OutputSet` block the rename waits for the block's end.
+
+    If `write_fn` raises, the temporary file is removed, `path` is left untouched, and the
+    exception propagates (an OSError as PdtError). Returns `path` as a Path.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise PdtError(f"{path}: is a folder; give a file name")
+    tmp = temporary_path(path)
     try:
         write_fn(tmp)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        if OutputSet._active is not None:
+            OutputSet._active.staged.append((tmp, path))
+        else:
+            os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise PdtError(f"{path}: cannot be written ({exc.strerror or exc})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
