@@ -193,3 +193,67 @@ def test_cli_view_and_render_verbs(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("pdt: error:")
     assert not (tmp_path / "bad.html").exists()
+
+
+# ---------------------------------------------------------------------------------------------
+# framing: the whole object inside the picture, whatever its proportions, the view and the size
+
+
+def write_long_box(path: Path, extents=(20.0, 1.0, 1.0)) -> Path:
+    m = trimesh.creation.box(extents)
+    return save_mesh(path, Mesh(np.asarray(m.vertices), np.asarray(m.faces)))
+
+
+def drawn_extent(img: np.ndarray, what: str, min_margin: int = 2, min_span: float = 0.4) -> None:
+    """The non-background pixels of `img` keep `min_margin` pixels from every side, and span at
+    least `min_span` of its width or of its height (an empty or tiny picture fails)."""
+    mask = (np.abs(img - 255.0).sum(axis=2) > 30)
+    assert mask.any(), f"{what}: nothing drawn"
+    ys, xs = np.nonzero(mask)
+    h, w = mask.shape
+    margins = {"left": int(xs.min()), "right": int(w - 1 - xs.max()),
+               "top": int(ys.min()), "bottom": int(h - 1 - ys.max())}
+    assert min(margins.values()) >= min_margin, f"{what}: the object touches the border, margins (px) {margins}"
+    span = max((xs.max() - xs.min() + 1) / w, (ys.max() - ys.min() + 1) / h)
+    assert span >= min_span, f"{what}: the object spans only {span:.0%} of the picture"
+
+
+def test_render_keeps_a_long_object_inside_the_frame(tmp_path):
+    from pdt.cli import main
+
+    bar = write_long_box(tmp_path / "bar.obj")
+    fence = write_long_box(tmp_path / "fence.obj", (20.0, 2.0, 0.2))
+    png = tmp_path / "cli.png"
+    assert main(["render", str(bar), "-o", str(png)]) == 0  # the defaults: iso, 800x600
+    drawn_extent(pixels(png), "pdt render bar.obj", min_span=0.6)
+    for path in (bar, fence):
+        for size in ((400, 400), (300, 500), (900, 250)):
+            for view in ("iso", "front", (35, 20)):
+                img = pixels(render([path], tmp_path / "r.png", size=size, view=view))
+                drawn_extent(img, f"{path.name} {size} view {view}")
+    # dots are kept inside with their size: a long point cloud seen from the front
+    s = Scene()
+    s.add_points("points", trimesh.sample.sample_surface(trimesh.creation.box((20.0, 1.0, 1.0)), 400, seed=0)[0],
+                 size=3.0)
+    drawn_extent(pixels(render(s, tmp_path / "p.png", size=(300, 300), view="front")), "points, front")
+
+
+def test_compare_panels_keep_long_objects_inside(tmp_path):
+    from pdt.cli import main
+
+    bar, cube = write_long_box(tmp_path / "bar.obj"), write_long_box(tmp_path / "cube.obj", (1.0, 1.0, 1.0))
+    tall = write_long_box(tmp_path / "tall.obj", (1.0, 20.0, 1.0))
+    png = tmp_path / "cmp.png"
+    assert main(["render", str(bar), str(cube), "-o", str(png), "--compare"]) == 0  # 800x600, iso
+    img = pixels(png)
+    w = img.shape[1]
+    # below the panels' titles (the file names)
+    drawn_extent(img[40:, : w // 2], "--compare, the bar's panel", min_span=0.6)
+    drawn_extent(img[40:, w // 2:], "--compare, the cube's panel", min_span=0.02)
+    # untitled panels, each as a whole, at several sizes and views
+    for size in ((1200, 420), (600, 600), (900, 300)):
+        for view in ("iso", "front", "left"):
+            img = pixels(compare([("", [bar]), ("", [tall])], tmp_path / "c.png", size=size, view=view))
+            w = img.shape[1]
+            drawn_extent(img[:, : w // 2], f"compare {size} view {view}, left panel", min_span=0.02)
+            drawn_extent(img[:, w // 2:], f"compare {size} view {view}, right panel", min_span=0.02)

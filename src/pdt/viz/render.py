@@ -7,10 +7,13 @@
 - `report_figure(report, name, ...)` / `embed_png_markdown(png, report)`: a PNG beside a Markdown
   report and the image line to put in it.
 
-Images have exactly the requested size in pixels. Views are named ("iso", "front", "back",
-"left", "right", "top", "bottom") or given as (elevation, azimuth) in degrees, or "ELEV,AZIM";
-they are meant in the data's frame with `up` ("y", pdt's default, or "z") pointing up, and
-"front" looking at the shape from +z (y-up) / -y (z-up), like the viewer's home view.
+Images have exactly the requested size in pixels, and the whole scene lies inside them (each
+panel of a comparison inside its own panel) whatever the view and the proportions of the shape
+and of the image: the 2D framing is fitted to the projection of what is drawn (in a GIF, of the
+records that `fit` names). Views are named ("iso", "front", "back", "left", "right", "top",
+"bottom") or given as (elevation, azimuth) in degrees, or "ELEV,AZIM"; they are meant in the
+data's frame with `up` ("y", pdt's default, or "z") pointing up, and "front" looking at the
+shape from +z (y-up) / -y (z-up), like the viewer's home view.
 matplotlib draws painter-style, not with a depth buffer: meshes are made translucent when points
 or lines are drawn with them, so that what lies behind a surface still shows.
 """
@@ -122,8 +125,9 @@ def render(files, out, *, view="iso", size=(800, 600), layout: str = "side", onl
     style = dict(point_scale=point_scale, mesh_alpha=mesh_alpha, wireframe=wireframe, side=layout == "side")
 
     fig, canvas = _figure(w, h, dpi)
-    limits = _limits([scene], layout == "side", fit)
-    ax = _axes(fig, [0.0, 0.0, 1.0, 1.0 if title is None else 0.93], elev, azim, limits)
+    # a PNG frames the trajectory record it shows as well (a GIF frames the final one, see `fit`)
+    pts = _plot_points([scene], layout == "side", fit, None if kind == ".gif" else (frame, x0))
+    ax = _axes(fig, [0.0, 0.0, 1.0, 1.0 if title is None else 0.93], elev, azim, pts)
     update = _draw(ax, scene, frame, x0, w, h, dpi, style)
     if title is not None:
         fig.text(0.5, 0.985, title, ha="center", va="top", fontsize=max(8, min(16, h / 40)))
@@ -178,17 +182,23 @@ def compare(figures, out, *, view="iso", size=(1200, 420), ncols: int | None = N
     top = 1.0 if title is None else 0.94
     if title is not None:
         fig.text(0.5, 0.99, title, ha="center", va="top", fontsize=max(8, min(16, h / 35)))
-    limits = _limits(scenes, layout == "side", "final")
+    # every panel frames all panels' points the same way: the same view, centre and scale
+    pts = _plot_points(scenes, layout == "side", "final", (frame, x0))
     cell_w, cell_h = 1.0 / ncols, top / nrows
     label_h = min(0.12, 22.0 / (h * cell_h) * cell_h) if h else 0.08
     style = dict(point_scale=point_scale, mesh_alpha=mesh_alpha, wireframe=wireframe, side=layout == "side")
+    axes = []
     for k, (sc, label) in enumerate(zip(scenes, titles)):
         r, c = divmod(k, ncols)
         x0_, y0_ = c * cell_w, top - (r + 1) * cell_h
-        ax = _axes(fig, [x0_, y0_, cell_w, cell_h - label_h], elev, azim, limits)
+        ax = _axes(fig, [x0_, y0_, cell_w, cell_h - label_h], elev, azim, pts)
         _draw(ax, sc, frame, x0, int(w * cell_w), int(h * cell_h), dpi, style)
+        axes.append(ax)
         fig.text(x0_ + cell_w / 2, y0_ + cell_h - label_h / 2, label, ha="center", va="center",
                  fontsize=max(7, min(13, h * cell_h / 22)))
+    pad = max(ax.pad_px for ax in axes)  # the widest dots of any panel: one scale for all
+    for ax in axes:
+        ax.pad_px = pad
     out.parent.mkdir(parents=True, exist_ok=True)
     return _save_png(out, _grab(canvas, w, h))
 
@@ -266,40 +276,99 @@ def _to_plot(p: np.ndarray, up: str) -> np.ndarray:
     return np.stack([p[:, 0], -p[:, 2], p[:, 1]], axis=1)
 
 
-def _limits(scenes: list[Scene], side: bool, fit: str) -> tuple[np.ndarray, np.ndarray]:
-    """(centre (3,), half extents (3,)) of a box holding the visible layers of all scenes (plot
-    frame); no extent is below a tenth of the largest, so flat shapes keep some depth."""
+def _plot_points(scenes: list[Scene], side: bool, fit: str, shown=None) -> np.ndarray:
+    """(K, 3) positions (plot frame) of the visible layers of all scenes, the ones the picture is
+    framed on: a trajectory counts with its final record (every record with fit "all"), and with
+    `shown` = (frame, x0) also with the record drawn."""
     pts = []
     for sc in scenes:
         for layer in sc.layers:
             if not layer.visible:
                 continue
             c = layer.coordinates()
-            if fit == "all" and isinstance(layer, TrajectoryLayer):
-                c = layer.x.reshape(-1, 3)
-                if layer.x0 is not None:
-                    c = np.concatenate([c, layer.x0.reshape(-1, 3)])
+            if isinstance(layer, TrajectoryLayer):
+                if fit == "all":
+                    c = layer.x.reshape(-1, 3)
+                    if layer.x0 is not None:
+                        c = np.concatenate([c, layer.x0.reshape(-1, 3)])
+                elif shown is not None:
+                    frame, x0 = shown
+                    n = layer.num_frames
+                    if -n <= frame < n and not (x0 and layer.x0 is None):
+                        c = np.concatenate([c, layer.frame(frame, x0)])
             if len(c):
                 pts.append(_to_plot(c + (layer.offset if side else 0.0), sc.up))
-    if not pts:
+    return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+
+def _limits(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centre (3,), half extents (3,)) of a box holding `pts` (plot frame); no extent is below a
+    tenth of the largest, so flat shapes keep some depth."""
+    if not len(pts):
         return np.zeros(3), np.ones(3)
-    p = np.concatenate(pts)
-    lo, hi = p.min(axis=0), p.max(axis=0)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
     half = np.maximum((hi - lo) / 2, 1e-9)
     return (lo + hi) / 2, np.maximum(half, 0.1 * half.max()) * 1.02
 
 
-def _axes(fig, rect, elev, azim, limits):
-    ax = fig.add_axes(rect, projection="3d", computed_zorder=False)
+_FRAMED_AXES = None
+
+
+def _framed_axes_class():
+    """An Axes3D that frames its content itself. matplotlib's Axes3D shrinks its rectangle to a
+    square and maps a fixed window of the projection onto it, so a shape whose projection is
+    wider (or taller) than that window is cut off at the square's sides whatever the figure's
+    aspect. This one keeps the whole rectangle and sets the 2D window from the projected
+    extents of `fit_points`: they fill the rectangle, `pad_px` pixels in from its nearest sides,
+    at equal scale in x and y. It is done at every draw, from the projection being drawn."""
+    global _FRAMED_AXES
+    if _FRAMED_AXES is None:
+        from mpl_toolkits.mplot3d import Axes3D
+
+        class FramedAxes3D(Axes3D):
+            fit_points = None  # (K, 3), plot frame
+            pad_px = 0.0
+
+            def apply_aspect(self, position=None):
+                if position is None:
+                    position = self.get_position(original=True)
+                self._set_position(position, "active")
+                if self.fit_points is not None and len(self.fit_points):
+                    self._fit_window(position)
+
+            def _fit_window(self, position):
+                p = np.asarray(self.fit_points, dtype=np.float64)
+                hom = np.concatenate([p, np.ones((len(p), 1))], axis=1) @ np.asarray(self.get_proj()).T
+                xy = hom[:, :2] / hom[:, 3:4]
+                lo, hi = xy.min(axis=0), xy.max(axis=0)
+                centre, span = (lo + hi) / 2, hi - lo
+                span = np.maximum(span, max(1e-6 * span.max(), 1e-12))
+                box = position.transformed(self.get_figure(root=True).transFigure)
+                size = np.array([max(box.width, 1.0), max(box.height, 1.0)])
+                free = np.maximum(size - 2 * self.pad_px, 0.25 * size)
+                scale = float(np.min(free / span))  # pixels per projected unit
+                half = size / (2 * scale)
+                self.viewLim.intervalx = (centre[0] - half[0], centre[0] + half[0])
+                self.viewLim.intervaly = (centre[1] - half[1], centre[1] + half[1])
+
+        _FRAMED_AXES = FramedAxes3D
+    return _FRAMED_AXES
+
+
+def _axes(fig, rect, elev, azim, pts):
+    ax = fig.add_axes(rect, axes_class=_framed_axes_class(), computed_zorder=False)
     ax.set_axis_off()
     ax.set_facecolor(_BACKGROUND)
     ax.view_init(elev=elev, azim=azim)
-    c, r = limits
+    c, r = _limits(pts)
     ax.set_xlim(c[0] - r[0], c[0] + r[0])
     ax.set_ylim(c[1] - r[1], c[1] + r[1])
     ax.set_zlim(c[2] - r[2], c[2] + r[2])
     ax.set_box_aspect(tuple(r / r.max()), zoom=1.05)  # equal scale on all axes
     ax.set_proj_type("persp", focal_length=0.6)
+    ax.fit_points = pts
+    box = ax.get_position(original=True).transformed(fig.transFigure)
+    ax.pad_px = max(3.0, 0.04 * min(box.width, box.height))
     return ax
 
 
@@ -334,6 +403,7 @@ def _draw(ax, scene: Scene, frame: int, x0: bool, w: int, h: int, dpi: int, styl
     dot = max(2.0, 0.007 * min(w, h)) * style["point_scale"]
     elev, azim = ax.elev, ax.azim
     traj_state = {}
+    reach = 1.0  # pixels that dots and lines reach beyond their positions: added to the axes' margin
     for z, layer in enumerate(visible):
         off = layer.offset if side else 0.0
         if isinstance(layer, MeshLayer):
@@ -353,6 +423,7 @@ def _draw(ax, scene: Scene, frame: int, x0: bool, w: int, h: int, dpi: int, styl
             d = dot * layer.size * (1.6 if layer.style == "spheres" else 1.0)
             d = d * (layer.sizes if layer.sizes is not None else 1.0)
             spheres = layer.style == "spheres"
+            reach = max(reach, float(np.max(d)) / 2 + 1.0)
             ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=col, s=_marker_area(d, dpi), depthshade=False,
                        edgecolors=(0.1, 0.1, 0.1, 0.8) if spheres else "none", linewidths=0.4 if spheres else 0,
                        zorder=z + (100 if layer.xray else 0))
@@ -361,13 +432,17 @@ def _draw(ax, scene: Scene, frame: int, x0: bool, w: int, h: int, dpi: int, styl
                 continue
             p = _to_plot(layer.points + off, up)
             col = layer.colors if layer.colors is not None else [layer.color]
-            ax.add_collection3d(Line3DCollection(p[layer.segments], colors=col, linewidths=max(1.0, min(w, h) / 300),
+            lw = max(1.0, min(w, h) / 300)
+            reach = max(reach, lw * dpi / 72.0 / 2 + 1.0)
+            ax.add_collection3d(Line3DCollection(p[layer.segments], colors=col, linewidths=lw,
                                                  zorder=z + (100 if layer.xray else 0)))
         elif isinstance(layer, TrajectoryLayer):
             col = layer.colors
             if col is None:
                 col = np.repeat(np.asarray(layer.color)[None], layer.x.shape[1], axis=0)
             traj_state.update(layer=layer, off=off, col=col, z=z, d=dot * layer.size, artist=None)
+            reach = max(reach, dot * layer.size / 2 + 1.0)
+    ax.pad_px += reach
 
     def update(i: int) -> None:
         if not traj_state:
