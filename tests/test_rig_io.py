@@ -3,7 +3,10 @@ writing and validation, rig JSON, the RigNetv1 dataset layout."""
 
 import csv
 import json
+import os
+import shutil
 import struct
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -342,11 +345,12 @@ def test_write_glb_round_trip(tmp_path, skinned):
     # welding a clean mesh changes nothing
     welded, _ = read_gltf_skin(p)
     assert welded.vertices.shape == v.shape
-    # structure: armature root holding the joint root and the mesh node, which uses the skin
+    # structure: the armature holding the joint root, and beside it at the scene root the mesh
+    # node, which uses the skin
     doc, _ = _unpack(p)
     j = len(rig.names)
-    assert len(doc["nodes"]) == j + 2 and doc["scenes"][0]["nodes"] == [0]
-    assert doc["nodes"][0]["children"] == [1, j + 1]
+    assert len(doc["nodes"]) == j + 2 and doc["scenes"][0]["nodes"] == [0, j + 1]
+    assert doc["nodes"][0]["children"] == [1]
     assert doc["nodes"][j + 1] == {"name": "Mesh", "mesh": 0, "skin": 0}
     assert doc["skins"][0]["skeleton"] == 1
     attrs = doc["meshes"][0]["primitives"][0]["attributes"]
@@ -368,7 +372,8 @@ def test_write_glb_several_roots_and_edge_cases(tmp_path, shape):
     assert validate_glb(p) == []
     doc, _ = _unpack(p)
     assert len(doc["nodes"]) == len(rig.names) + 2  # no fake joint
-    assert "skeleton" not in doc["skins"][0] and doc["nodes"][0]["children"] == [1, 6, 7]
+    assert "skeleton" not in doc["skins"][0] and doc["nodes"][0]["children"] == [1, 6]
+    assert doc["scenes"][0]["nodes"] == [0, 7]
     assert "NORMAL" not in doc["meshes"][0]["primitives"][0]["attributes"]
     _, back = read_gltf_skin(p)
     assert back.parents.tolist() == rig.parents.tolist()
@@ -455,6 +460,61 @@ def test_validate_glb_reports_corruption(tmp_path, skinned):
     def bad_child(d, b):
         d["nodes"][1]["children"].append(1)
     assert variant("cycle", bad_child)
+
+
+KHRONOS = Path(__file__).parents[1] / "tools" / "gltf-validator"
+
+
+def _khronos_node() -> str:
+    """node, with the Khronos glTF Validator installed in tools/gltf-validator. Skips when either
+    is missing, except in CI (CI=true), where that is a failure: .ci/run installs both."""
+    node = shutil.which("node")
+    if node is None or not (KHRONOS / "node_modules" / "gltf-validator" / "package.json").is_file():
+        missing = ("node" if node is None else
+                   f"the glTF validator in {KHRONOS / 'node_modules'} (npm ci --prefix tools/gltf-validator)")
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{missing} is missing in CI; .ci/run installs it")
+        pytest.skip(f"{missing} not found")
+    return node
+
+
+def _khronos_report(path) -> dict:
+    """The Khronos glTF Validator's report on `path` (its JSON: issues.numErrors, numWarnings, messages)."""
+    proc = subprocess.run([_khronos_node(), str(KHRONOS / "validate.mjs"), str(path)], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode in (0, 1), f"the validator failed on {path}: {proc.stderr.strip()}"
+    return json.loads(proc.stdout)
+
+
+def test_khronos_validator_accepts_our_glb(tmp_path, shape):
+    """A procedural character rigged from its given joints, written as `pdt rig` writes it, and
+    the several-roots fixture without normals: no error and no warning from the official
+    validator (NODE_SKINNED_MESH_NON_ROOT was one: the skinned mesh node belongs at the scene
+    root, outside the armature), and pdt's own reader still gets the rig back."""
+    from pdt.apps.rig import rig as rig_mesh
+    from pdt.apps.rig import write_rig
+    from pdt.data.characters import characters
+
+    _khronos_node()  # skips (or fails, in CI) before any work when the validator is missing
+    char, truth = characters(1, seed=3)[0]
+    result = rig_mesh(Mesh(char.vertices, char.faces), joints=truth.joints)
+    (glb,) = write_rig(result, tmp_path / "character.glb")
+    v, f = shape
+    several = write_glb(tmp_path / "two_roots.glb", v, f, _rig(vertices=v, roots=2), normals=False)
+    for path in (glb, several):
+        report = _khronos_report(path)
+        issues = report["issues"]
+        listed = "; ".join(f"{m['code']} ({['error', 'warning', 'info', 'hint'][m['severity']]}) at "
+                           f"{m.get('pointer', '-')}: {m['message']}" for m in issues["messages"])
+        assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, \
+            f"{path.name}, validator {report.get('validatorVersion')}: {listed}"
+        assert validate_glb(path) == []
+    mesh, back = read_gltf_skin(glb, weld=False)
+    assert back.names == result.rig.names
+    np.testing.assert_allclose(back.joints, result.rig.joints, atol=1e-5)
+    np.testing.assert_array_equal(back.parents, result.rig.parents)
+    np.testing.assert_allclose(mesh.vertices, char.vertices, atol=1e-6)
+    np.testing.assert_array_equal(mesh.faces, char.faces)
 
 
 def test_gltf_reader_strided_normalised_and_gltf_json(tmp_path, skinned):

@@ -24,12 +24,15 @@ def write_glb(
 ) -> Path:
     """Write a skinned mesh and its armature as a binary glTF 2.0 (.glb), atomically.
 
-    Layout: node 0 "Armature" (identity) holds the joint roots and the mesh node; nodes 1..J
-    are the joints (name = joint name, translation = joint - parent joint, identity rotation,
-    so every joint's world bind matrix is a pure translation); node J+1 holds the mesh and
-    references the skin. The skin lists the joint nodes in rig order, with inverseBindMatrices
-    = inverse(world bind matrix); its `skeleton` is the root joint when the rig has one root
-    and omitted otherwise (several roots are written as they are, no fake joint added).
+    Layout: node 0 "Armature" (identity) holds the joint roots; nodes 1..J are the joints
+    (name = joint name, translation = joint - parent joint, identity rotation, so every joint's
+    world bind matrix is a pure translation); node J+1 holds the mesh and references the skin.
+    The scene's roots are the armature and the mesh node: a skinned mesh node is a root of its
+    own, as the glTF spec asks (its transform and its parents' are ignored, the joints place
+    it; the Khronos validator warns NODE_SKINNED_MESH_NON_ROOT otherwise). The skin lists the
+    joint nodes in rig order, with inverseBindMatrices = inverse(world bind matrix); its
+    `skeleton` is the root joint when the rig has one root and omitted otherwise (several
+    roots are written as they are, no fake joint added).
     The mesh has POSITION (float32, with min/max), NORMAL (area-weighted vertex normals,
     unless `normals` is False), JOINTS_0 (UNSIGNED_SHORT) and WEIGHTS_0 (FLOAT) with each
     vertex's 4 largest weights renormalised to sum 1, and uint32 indices. Chunks and buffer
@@ -64,7 +67,7 @@ def write_glb(
 
     roots = [int(r) for r in np.flatnonzero(rig.parents < 0)]
     mesh_node = nj + 1
-    nodes = [{"name": "Armature", "children": [r + 1 for r in roots] + [mesh_node]}]
+    nodes = [{"name": "Armature", "children": [r + 1 for r in roots]}]
     for k in range(nj):
         p = int(rig.parents[k])
         t = rig.joints[k] - (rig.joints[p] if p >= 0 else 0.0)
@@ -114,7 +117,7 @@ def write_glb(
     doc = {
         "asset": {"version": "2.0", "generator": "pdt"},
         "scene": 0,
-        "scenes": [{"nodes": [0]}],
+        "scenes": [{"nodes": [0, mesh_node]}],
         "nodes": nodes,
         "meshes": [{"name": "Mesh", "primitives": [{"attributes": prim_attrs, "indices": attrs["indices"], "mode": 4}]}],
         "skins": [skin],
