@@ -120,7 +120,7 @@ def test_bad_checkpoints(ckpt, mesh_file, tmp_path):
     new_header = json.dumps(header).encode()
     new_header += b" " * (-len(new_header) % 8)
     other.write_bytes(len(new_header).to_bytes(8, "little") + new_header + data[8 + header_len:])
-    cases = [(tmp_path / "none.safetensors", "no such file"), (truncated, "truncated or corrupt"),
+    cases = [(tmp_path / "none.safetensors", "not found"), (truncated, "truncated or corrupt"),
              (foreign, "not a pdt checkpoint"), (other, "do not match the model of preset 'paper-joints'")]
     for path, needle in cases:
         out = tmp_path / f"out-{path.stem}"

@@ -67,7 +67,7 @@ def test_points_ply_round_trip_with_extra(tmp_path, binary):
     "name,content,message",
     [
         ("empty.obj", b"", "empty"),
-        ("garbage.ply", bytes(range(256)) * 4, "cannot be parsed"),
+        ("garbage.ply", bytes(range(256)) * 4, "not a PLY file"),
         ("nan.obj", b"v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n", "NaN"),
         ("novert.obj", b"# nothing here\n", "no vertices"),
         ("bad.npy", b"\x93NUMPY garbage", "cannot be read"),

@@ -21,6 +21,7 @@ from pdt.geometry.normalize import Normalization, fit_unit_box
 from pdt.geometry.normals import estimate_normals
 from pdt.geometry.proximity import SurfaceQuery
 from pdt.geometry.sampling import sample_surface
+from pdt.limits import MAX_POINTS, MAX_SEED
 from pdt.models.denoiser import Denoiser
 from pdt.training import Trainer, build_diffusion, build_model
 
@@ -97,6 +98,38 @@ class Transform:
     notes: list[str] = field(default_factory=list)  # e.g. "SGA off: input is a point cloud"
 
 
+def check_sample_options(model: PDTModel, *, num_points: int | None = None, steps: int | None = None,
+                         rho: float | None = None, threshold: float | None = None, min_cluster: int | None = None,
+                         seed: int = 0, trajectory_every: int = 0) -> None:
+    """PdtError for a sampling option out of range (None: the checkpoint's default), before any work.
+    steps: 1 to the model's T; num_points: 1 to MAX_POINTS; rho >= 0; threshold > 0; min_cluster >= 1;
+    seed: 0 to 2**32 - 1; all finite."""
+    import math
+
+    T = model.diffusion.T if model.diffusion is not None else None
+
+    def bad(name, value, span):
+        raise PdtError(f"{name} {value!r} is out of range ({span})")
+
+    def whole(v) -> bool:
+        return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+    if num_points is not None and not (whole(num_points) and 1 <= num_points <= MAX_POINTS):
+        bad("points", num_points, f"give 1 to {MAX_POINTS}")
+    if steps is not None and not (whole(steps) and steps >= 1 and (T is None or steps <= T)):
+        bad("steps", steps, f"this model has {T} diffusion steps: give 1 to {T}" if T else "give at least 1")
+    if rho is not None and not (math.isfinite(rho) and rho >= 0):
+        bad("rho", rho, "give a finite number >= 0")
+    if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
+        bad("threshold", threshold, "give a finite number > 0")
+    if min_cluster is not None and not (whole(min_cluster) and min_cluster >= 1):
+        bad("min-cluster", min_cluster, "give at least 1")
+    if not (whole(seed) and 0 <= seed <= MAX_SEED):
+        bad("seed", seed, f"give 0 to {MAX_SEED}")
+    if not (whole(trajectory_every) and trajectory_every >= 0):
+        bad("trajectory-every", trajectory_every, "give at least 0")
+
+
 def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points: int | None = None,
            steps: int | None = None, sampler: str | None = None, sga: str | None = None, rho: float | None = None,
            exact_sga: bool | None = None, threshold: float | None = None, min_cluster: int | None = None,
@@ -108,6 +141,8 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     callback(k, t, x_t, x0_hat) is called after every sampling step (k steps done, t the step
     index; tensors (1, N, 3) in the diffusion frame: unit-box coordinates times diffusion.scale).
     """
+    check_sample_options(model, num_points=num_points, steps=steps, rho=rho, threshold=threshold,
+                         min_cluster=min_cluster, seed=seed, trajectory_every=trajectory_every)
     sc = model.config.sample
     mesh = shape if isinstance(shape, Mesh) else (
         Mesh(np.asarray(shape, dtype=np.float64), None) if isinstance(shape, np.ndarray) else load_mesh(shape))

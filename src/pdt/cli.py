@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -13,13 +14,18 @@ import numpy as np
 
 from pdt.cli_demo import add_demo_parser
 from pdt.cli_evaluate import add_evaluate_parser
+from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, Parser, check_paths, integer
 from pdt.errors import PdtError
+from pdt.geometry.io import OutputSet
 
 
 def _train(a: argparse.Namespace) -> int:
     from pdt import api
-    from pdt.config import load_config
+    from pdt.config import load_config, preset_names
 
+    out = Path(a.out)
+    config_file = a.config if a.config not in preset_names() and os.path.lexists(a.config) else None
+    check_paths(inputs=[config_file], folders=[out], files=[out / "checkpoint.safetensors", out / "log.jsonl"])
     cfg = load_config(a.config, a.set)
     path = api.train(cfg, a.out, resume=a.resume, device=a.device, progress=not a.quiet)
     print(f"checkpoint: {path}")
@@ -30,6 +36,9 @@ def _sample(a: argparse.Namespace) -> int:
     from pdt import api
     from pdt.geometry.io import load_mesh
 
+    out = Path(a.out)
+    names = ["points.ply", "structure.ply", "structure.json"] + (["trajectory.npz"] if a.trajectory else [])
+    check_paths(inputs=[a.input, a.checkpoint], folders=[out], files=[out / n for n in names])
     mesh = load_mesh(a.input)  # fail on bad input before loading the model
     model = api.load(a.checkpoint, device=a.device)
     res = api.sample(model, mesh, num_points=a.points, steps=a.steps, sampler=a.sampler,
@@ -37,16 +46,17 @@ def _sample(a: argparse.Namespace) -> int:
                      trajectory_every=a.trajectory_every if a.trajectory else 0, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    written = write_transform(res, Path(a.out), extra={"input": str(a.input), "checkpoint": str(a.checkpoint)})
+    with OutputSet():
+        written = write_transform(res, out, extra={"input": str(a.input), "checkpoint": str(a.checkpoint)})
     print(f"{len(res.points)} points -> {len(res.structure)} structure points; wrote {', '.join(str(p) for p in written)}")
     return 0
 
 
 def write_transform(res, out: Path, extra: dict | None = None) -> list[Path]:
     """Write a Transform into directory `out`: points.ply, structure.ply, structure.json [, trajectory.npz]."""
-    from pdt.geometry.io import atomic_write, save_points_ply
+    from pdt.geometry.io import atomic_write, make_folder, save_points_ply
 
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     paths = []
     p = out / "points.ply"
     save_points_ply(p, res.points, {"ref_x": res.reference[:, 0], "ref_y": res.reference[:, 1],
@@ -75,7 +85,8 @@ def write_transform(res, out: Path, extra: dict | None = None) -> list[Path]:
 
 
 def _task_model(a: argparse.Namespace, task: str):
-    """--checkpoint, else the built-in model of `task`; refused when trained for another task."""
+    """--checkpoint, else the built-in model of `task`; refused when trained for another task or
+    when a sampling option is out of its range (--steps beyond the model's T)."""
     from pdt import api
     from pdt.checkpoints import builtin_checkpoint, check_task
 
@@ -86,90 +97,96 @@ def _task_model(a: argparse.Namespace, task: str):
                   "README)", file=sys.stderr)
     model = api.load(a.checkpoint, device=a.device)
     check_task(model, task, a.checkpoint)
+    api.check_sample_options(model, steps=a.steps, num_points=a.points, threshold=getattr(a, "threshold", None),
+                             min_cluster=getattr(a, "min_cluster", None), seed=a.seed)
     return model
 
 
+def _load_points(path: str):
+    """Given keypoints, joints or line points: a PLY point file, or the vertices of any mesh file."""
+    from pdt.geometry.io import load_mesh, load_points_ply
+
+    return load_points_ply(path)[0] if path.lower().endswith(".ply") else load_mesh(path).vertices
+
+
 def _remesh(a: argparse.Namespace) -> int:
-    from pdt import api
     from pdt.apps.remesh import remesh
-    from pdt.geometry.io import load_mesh, load_points_ply, save_mesh, save_points_ply
+    from pdt.geometry.io import load_mesh, save_mesh, save_points_ply
 
     out = Path(a.out)
     if out.suffix.lower() not in (".obj", ".ply", ".glb"):
         raise PdtError(f"-o {out}: the output must end in .obj, .ply or .glb")
+    kp_path = out.with_suffix(".keypoints.ply")
+    check_paths(inputs=[a.input, a.keypoints, a.checkpoint], files=[out, kp_path])
     mesh = load_mesh(a.input)
-    keypoints = None
-    if a.keypoints:
-        keypoints = load_mesh(a.keypoints).vertices if not a.keypoints.endswith(".ply") else load_points_ply(a.keypoints)[0]
+    if mesh.is_point_cloud:
+        raise PdtError(f"{a.input}: is a point cloud: remeshing needs faces")
+    keypoints = _load_points(a.keypoints) if a.keypoints else None
     model = _task_model(a, "remesh") if keypoints is None else None
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
                  min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
                  corners=not a.all_keypoints, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    kp_path = out.with_suffix(".keypoints.ply")
-    save_points_ply(kp_path, res.keypoints)
-    if res.mesh is None:
-        raise PdtError(f"{a.input} is a point cloud: remeshing needs faces; wrote the predicted keypoints to {kp_path}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_mesh(out, res.mesh)
+    with OutputSet() as tx:
+        tx.mkdir(out.parent)
+        save_points_ply(kp_path, res.keypoints)
+        save_mesh(out, res.mesh)
     print(f"{len(mesh.vertices)} vertices -> {len(res.keypoints)} keypoints -> {len(res.mesh.vertices)} vertices, "
           f"{len(res.mesh.faces)} faces; wrote {out} and {kp_path}")
     return 0
 
 
 def _rig(a: argparse.Namespace) -> int:
-    from pdt import api
     from pdt.apps.rig import rig, rig_format, write_rig
-    from pdt.geometry.io import load_mesh, load_points_ply, save_points_ply
+    from pdt.geometry.io import load_mesh, save_points_ply
 
     out = Path(a.out)
     fmt = rig_format(out, a.format)
-    if not out.parent.is_dir():
-        raise PdtError(f"-o {out}: directory {out.parent} does not exist")
+    if fmt == "glb" and out.suffix.lower() != ".glb":
+        raise PdtError(f"-o {out}: GLB output needs a .glb file name")
+    jp = out.with_suffix(".joints.ply")
+    check_paths(inputs=[a.input, a.joints, a.checkpoint],
+                files=[out, *([out.with_suffix(".obj")] if fmt == "rignet" else []), jp])
     mesh = load_mesh(a.input)
-    joints = None
-    if a.joints:
-        joints = load_points_ply(a.joints)[0] if a.joints.lower().endswith(".ply") else load_mesh(a.joints).vertices
+    if mesh.is_point_cloud:
+        raise PdtError(f"{a.input}: is a point cloud: a skeleton and skin weights need faces")
+    joints = _load_points(a.joints) if a.joints else None
     model = _task_model(a, "rig") if joints is None else None
     res = rig(mesh, model=model, joints=joints, num_points=a.points, steps=a.steps, threshold=a.threshold,
               min_cluster=a.min_cluster, seed=a.seed, weights=a.weights, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    jp = out.with_suffix(".joints.ply")
-    save_points_ply(jp, res.joints)
-    if res.rig is None:
-        raise PdtError(f"{a.input} is a point cloud: a skeleton needs faces; wrote the predicted joints to {jp}")
-    written = write_rig(res, out, fmt)
+    with OutputSet() as tx:
+        tx.mkdir(out.parent)
+        save_points_ply(jp, res.joints)
+        written = write_rig(res, out, fmt)
     print(f"{len(mesh.vertices)} vertices -> {len(res.joints)} joints, {len(res.rig.bones)} bones, root "
           f"{res.rig.names[res.rig.root]!r}; wrote " + ", ".join(str(p) for p in [*written, jp]))
     return 0
 
 
 def _lines(a: argparse.Namespace) -> int:
-    from pdt import api
     from pdt.apps.lines import LINE_FORMATS, extract_lines
-    from pdt.geometry.io import load_mesh, load_points_ply, save_points_ply
+    from pdt.geometry.io import load_mesh, save_points_ply
     from pdt.lines.polyline_io import write_polylines
 
     out = Path(a.out)
     if out.suffix.lower() not in LINE_FORMATS:
         raise PdtError(f"-o {out}: the output must end in {', '.join(LINE_FORMATS)}")
-    if not out.parent.is_dir():
-        raise PdtError(f"-o {out}: directory {out.parent} does not exist")
+    pp = out.with_suffix(".points.ply")
+    check_paths(inputs=[a.input, a.points_file, a.checkpoint], files=[out, pp])
     mesh = load_mesh(a.input)
-    given = None
-    if a.points_file:
-        given = (load_points_ply(a.points_file)[0] if a.points_file.lower().endswith(".ply")
-                 else load_mesh(a.points_file).vertices)
+    given = _load_points(a.points_file) if a.points_file else None
     model = _task_model(a, "lines") if given is None else None
     res = extract_lines(mesh, model=model, points=given, num_points=a.points, steps=a.steps, seed=a.seed,
                         progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    pp = out.with_suffix(".points.ply")
-    save_points_ply(pp, res.points)
-    write_polylines(out, res.polylines)
+    with OutputSet() as tx:
+        tx.mkdir(out.parent)
+        save_points_ply(pp, res.points)
+        write_polylines(out, res.polylines)
     closed = sum(pl.closed for pl in res.polylines)
     print(f"{len(res.raw_points)} points -> {len(res.points)} line points -> {len(res.polylines)} polylines "
           f"({closed} closed); wrote {out} and {pp}")
@@ -179,7 +196,10 @@ def _lines(a: argparse.Namespace) -> int:
 def _view(a: argparse.Namespace) -> int:
     from pdt.viz.viewer import view
 
-    out = view(a.files, a.out, layout=a.layout, title=a.title)
+    check_paths(inputs=a.files, files=[a.out])
+    with OutputSet() as tx:
+        tx.mkdir(Path(a.out).parent)
+        out = view(a.files, a.out, layout=a.layout, title=a.title)
     print(f"wrote {out} (open it in a browser; it needs no network)")
     return 0
 
@@ -189,7 +209,10 @@ def _export(a: argparse.Namespace) -> int:
 
     if Path(a.out).resolve() == Path(a.checkpoint).resolve():
         raise PdtError(f"-o {a.out}: the output would replace the training checkpoint it is exported from")
-    out = export_weights(a.checkpoint, a.out, a.set, half=a.half, recipe=a.recipe, data=a.data)
+    check_paths(inputs=[a.checkpoint], files=[a.out])
+    with OutputSet() as tx:
+        tx.mkdir(Path(a.out).parent)
+        out = export_weights(a.checkpoint, a.out, a.set, half=a.half, recipe=a.recipe, data=a.data)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, EMA weights only; from "
           f"{Path(a.checkpoint).stat().st_size / 1e6:.1f} MB)")
     return 0
@@ -198,10 +221,13 @@ def _export(a: argparse.Namespace) -> int:
 def _render(a: argparse.Namespace) -> int:
     from pdt.viz.render import compare, render
 
-    if a.compare:
-        out = compare([(Path(f).name, [f]) for f in a.files], a.out, view=a.view, size=a.size)
-    else:
-        out = render(a.files, a.out, view=a.view, size=a.size, layout=a.layout, x0=a.x0, fit=a.fit)
+    check_paths(inputs=a.files, files=[a.out])
+    with OutputSet() as tx:
+        tx.mkdir(Path(a.out).parent)
+        if a.compare:
+            out = compare([(Path(f).name, [f]) for f in a.files], a.out, view=a.view, size=a.size)
+        else:
+            out = render(a.files, a.out, view=a.view, size=a.size, layout=a.layout, x0=a.x0, fit=a.fit)
     print(f"wrote {out}")
     return 0
 
@@ -209,7 +235,7 @@ def _render(a: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from pdt.config import preset_names
 
-    p = argparse.ArgumentParser(prog="pdt", description="Point distribution transformation with diffusion models.")
+    p = Parser(prog="pdt", description="Point distribution transformation with diffusion models.")
     sub = p.add_subparsers(dest="verb", required=True)
 
     t = sub.add_parser("train", help="train a model", description="Train a model from a preset or a JSON config.")
@@ -228,17 +254,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("input")
     s.add_argument("--checkpoint", required=True)
     s.add_argument("-o", "--out", required=True, help="output directory")
-    s.add_argument("--steps", type=int, default=None, help="number of sampling steps (default: the checkpoint's, all T)")
+    s.add_argument("--steps", type=STEPS, default=None, help="number of sampling steps (default: the checkpoint's, all T)")
     s.add_argument("--sampler", choices=["ddpm", "ddim"], default=None)
     s.add_argument("--no-sga", action="store_true", help="disable sampling gradient adjustment")
-    s.add_argument("--rho", type=float, default=None, help="SGA step size rho (default: the checkpoint's)")
+    s.add_argument("--rho", type=NON_NEGATIVE, default=None, help="SGA step size rho (default: the checkpoint's)")
     s.add_argument("--exact-sga", action="store_true", help="SGA gradient through the network (slower)")
-    s.add_argument("--points", type=int, default=None, help="number of reference points N")
-    s.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
-    s.add_argument("--min-cluster", type=int, default=None, help="drop clusters with fewer points")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--points", type=POINTS, default=None, help="number of reference points N")
+    s.add_argument("--threshold", type=POSITIVE, default=None, help="clustering radius in the unit-box frame")
+    s.add_argument("--min-cluster", type=integer(1), default=None, help="drop clusters with fewer points")
+    s.add_argument("--seed", type=SEED, default=0)
     s.add_argument("--trajectory", action="store_true", help="record x_t and the x0 estimate")
-    s.add_argument("--trajectory-every", type=int, default=20, help="record every K steps")
+    s.add_argument("--trajectory-every", type=integer(1), default=20, help="record every K steps")
     s.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(fn=_sample)
@@ -251,21 +277,21 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--checkpoint", default=None,
                    help="a remeshing checkpoint (e.g. from pdt train; default: the built-in one)")
     r.add_argument("--keypoints", default=None, help="use these keypoints (PLY or any point file) instead of PDT")
-    r.add_argument("--steps", type=int, default=None)
-    r.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
-    r.add_argument("--min-cluster", type=int, default=None,
+    r.add_argument("--steps", type=STEPS, default=None)
+    r.add_argument("--threshold", type=POSITIVE, default=None, help="clustering radius in the unit-box frame")
+    r.add_argument("--min-cluster", type=integer(1), default=None,
                    help="drop clusters with fewer points (default: the checkpoint's; lower: more vertices, "
                         "higher recall, lower precision; see the README)")
-    r.add_argument("--points", type=int, default=None,
+    r.add_argument("--points", type=POINTS, default=None,
                    help="reference points N (default: the checkpoint's training N; paper: 8192)")
-    r.add_argument("--target-faces", type=int, default=None, help="stop at this face count")
-    r.add_argument("--feature-snap", type=float, default=None, metavar="R",
+    r.add_argument("--target-faces", type=integer(1), default=None, help="stop at this face count")
+    r.add_argument("--feature-snap", type=NON_NEGATIVE, default=None, metavar="R",
                    help="move keypoints onto the nearest corner or crease within R (unit box) before snapping "
                         "them to vertices; 0: off (default: 0.08 for predicted keypoints, 0 for --keypoints)")
     r.add_argument("--all-keypoints", action="store_true",
                    help="keep every predicted keypoint (default: only those at corners of the input, where it "
                         "has corners; see the README)")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=SEED, default=0)
     r.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(fn=_remesh)
@@ -280,11 +306,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--joints", default=None, help="use these joints (PLY or any point file) instead of PDT")
     g.add_argument("--format", default=None, choices=["glb", "rignet", "json"], help="default: from the suffix")
     g.add_argument("--weights", default="heat", choices=["heat", "distance"], help="skin weights (default: bone heat)")
-    g.add_argument("--steps", type=int, default=None)
-    g.add_argument("--threshold", type=float, default=None, help="clustering radius in the unit-box frame")
-    g.add_argument("--points", type=int, default=None, help="reference points N (default: the checkpoint's)")
-    g.add_argument("--min-cluster", type=int, default=None, help="smallest cluster kept as a joint (default: the checkpoint's)")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--steps", type=STEPS, default=None)
+    g.add_argument("--threshold", type=POSITIVE, default=None, help="clustering radius in the unit-box frame")
+    g.add_argument("--points", type=POINTS, default=None, help="reference points N (default: the checkpoint's)")
+    g.add_argument("--min-cluster", type=integer(1), default=None, help="smallest cluster kept as a joint (default: the checkpoint's)")
+    g.add_argument("--seed", type=SEED, default=0)
     g.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     g.add_argument("--quiet", action="store_true")
     g.set_defaults(fn=_rig)
@@ -297,9 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
     ln.add_argument("-o", "--out", required=True, help="OUT.obj, OUT.ply or OUT.json")
     ln.add_argument("--checkpoint", default=None, help="a lines checkpoint (default: the built-in lines model)")
     ln.add_argument("--points-file", default=None, help="connect these line points instead of running PDT")
-    ln.add_argument("--points", type=int, default=None, help="reference points N (default: the checkpoint's)")
-    ln.add_argument("--steps", type=int, default=None)
-    ln.add_argument("--seed", type=int, default=0)
+    ln.add_argument("--points", type=POINTS, default=None, help="reference points N (default: the checkpoint's)")
+    ln.add_argument("--steps", type=STEPS, default=None)
+    ln.add_argument("--seed", type=SEED, default=0)
     ln.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ln.add_argument("--quiet", action="store_true")
     ln.set_defaults(fn=_lines)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pdt.errors import PdtError
+from pdt.cli_checks import SEED, STEPS, check_paths, real
 
 DEMO_SEEDS = {"remesh": 7, "rig": 12, "lines": 5}  # the built-in inputs (procedural, made on the spot)
 
@@ -30,8 +30,7 @@ def _demo(a: argparse.Namespace) -> int:
     from pdt.viz.viewer import view
 
     out = Path(a.out)
-    if out.exists() and not out.is_dir():
-        raise PdtError(f"-o {out}: exists and is not a folder")
+    check_paths(folders=[out, out / "inputs"])
     inputs = out / "inputs"
     inputs.mkdir(parents=True, exist_ok=True)
     say = (lambda *x: None) if a.quiet else (lambda msg: print(msg, flush=True))
@@ -97,6 +96,7 @@ def _demo_train(a: argparse.Namespace) -> int:
     from pdt.geometry.io import Mesh, save_mesh
 
     out = Path(a.out)
+    check_paths(folders=[out, out / "run", out / "sample"])
     cfg = load_config("tiny", [f"train.max_minutes={a.minutes}", "train.steps=100000"])
     print(f"[1/3] training the 'tiny' preset for {a.minutes} min on {cfg.data.num_shapes} procedural polyhedra -> {out}")
     ckpt = api.train(cfg, out / "run", progress=not a.quiet)
@@ -123,9 +123,9 @@ def add_demo_parser(sub) -> None:
         "viewer page (demo.html) and a picture (demo.png). --train instead trains the tiny preset on procedural "
         "polyhedra for MINUTES and transforms one of them into its keypoints."))
     d.add_argument("-o", "--out", default="pdt-out/demo")
-    d.add_argument("--steps", type=int, default=None, help="sampling steps (default: each checkpoint's)")
+    d.add_argument("--steps", type=STEPS, default=None, help="sampling steps (default: each checkpoint's)")
     d.add_argument("--train", action="store_true", help="the training demo instead")
-    d.add_argument("--minutes", type=float, default=1.0, help="--train: training time")
-    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--minutes", type=real(0.0, 600.0, above=True), default=1.0, help="--train: training time")
+    d.add_argument("--seed", type=SEED, default=0)
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(fn=_demo)

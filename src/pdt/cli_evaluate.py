@@ -5,36 +5,71 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, check_paths, integer, real
 from pdt.errors import PdtError
+from pdt.geometry.io import OutputSet
+
+
+def _report_files(report: Path) -> list[Path]:
+    """REPORT.md and the REPORT.csv beside it: two files (so -o REPORT.csv is refused)."""
+    return [report, report.with_suffix(".csv")]
+
+
+def _model(path, task: str, a: argparse.Namespace):
+    """The checkpoint at `path` (None: None), refused when trained for another task or when --steps
+    or --points exceed it."""
+    from pdt import api
+    from pdt.checkpoints import check_task
+
+    if not path:
+        return None
+    model = api.load(path, device=a.device)
+    check_task(model, task, path)
+    points = getattr(a, "points", None)
+    api.check_sample_options(model, steps=a.steps, num_points=points if isinstance(points, int) else None,
+                             threshold=getattr(a, "threshold", None), min_cluster=getattr(a, "min_cluster", None),
+                             seed=a.seed)
+    return model
 
 
 def _evaluate(a: argparse.Namespace) -> int:
-    from pdt import api
     from pdt.data.artist import find_meshes
     from pdt.evaluation.remesh_eval import EvalOptions, evaluate
 
-    paths = find_meshes(a.data)[: a.limit or None]
+    report = Path(a.out)
+    check_paths(inputs=[a.data, a.checkpoint], files=_report_files(report))
+    model = _model(a.checkpoint, "remesh", a)
+    paths = find_meshes(a.data)[: a.limit]
     if not paths:
         raise PdtError(f"--data {a.data}: no meshes found")
+    check_paths(inputs=paths, files=_report_files(report))
     methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
-    model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
     o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed,
                     threshold=a.threshold, min_cluster=a.min_cluster, feature_snap=a.feature_snap,
                     corners=not a.all_keypoints)
-    report = Path(a.out)
-    report.parent.mkdir(parents=True, exist_ok=True)
-    means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
-                     progress=not a.quiet)
+    with OutputSet() as tx:
+        tx.mkdir(report.parent)
+        means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
+                         progress=not a.quiet)
     print(report.read_text())
     print(f"wrote {report} and {report.with_suffix('.csv')} ({len(paths)} shapes, methods {', '.join(means)})")
     return 0
 
 
 def _evaluate_joints(a: argparse.Namespace) -> int:
-    from pdt import api
     from pdt.data.rigged import rigged_characters
     from pdt.evaluation.joints_eval import JointsEvalOptions, evaluate
 
+    report = Path(a.out)
+    check_paths(inputs=[a.data, a.checkpoint, a.regression], files=_report_files(report))
+    models = {}
+    if a.checkpoint:
+        models["pdt"] = _model(a.checkpoint, "rig", a)
+    if a.regression:
+        models["regression"] = _model(a.regression, "rig", a)
+        if models["regression"].config.model.kind != "regression":
+            raise PdtError(f"--regression {a.regression}: not a regression checkpoint (model.kind is "
+                           f"{models['regression'].config.model.kind!r})")
     chars = []
     if a.data:
         chars += rigged_characters(a.data, split=a.split, seed=a.data_seed, test_fraction=a.test_fraction,
@@ -47,42 +82,35 @@ def _evaluate_joints(a: argparse.Namespace) -> int:
         chars += [(s, r) for s, r in characters(a.procedural, a.procedural_seed)]
     if not chars:
         raise PdtError("give --data (rigged characters) and/or --procedural N (unseen procedural characters)")
-    chars = chars[: a.limit or None]
-    models = {}
-    if a.checkpoint:
-        models["pdt"] = api.load(a.checkpoint, device=a.device)
-    if a.regression:
-        models["regression"] = api.load(a.regression, device=a.device)
-        if models["regression"].config.model.kind != "regression":
-            raise PdtError(f"--regression {a.regression}: not a regression checkpoint (model.kind is "
-                           f"{models['regression'].config.model.kind!r})")
+    chars = chars[: a.limit]
     methods = list(models) + list(a.baseline or ["skeleton"])
     o = JointsEvalOptions(num_points=a.points, steps=a.steps, seed=a.seed, tolerance=a.tolerance,
                           extra_tolerances=tuple(a.tight or ()), threshold=a.threshold, min_cluster=a.min_cluster)
-    report = Path(a.out)
-    report.parent.mkdir(parents=True, exist_ok=True)
     source = ", ".join(x for x in (f"{a.data}" + (f" ({a.split} of {a.split_file})" if a.split_file else "")
                                    if a.data else "", f"{a.procedural} procedural characters of seed "
                                    f"{a.procedural_seed}" if a.procedural else "") if x)
-    means = evaluate(chars, methods, models, o, report, progress=not a.quiet, source=source)
+    with OutputSet() as tx:
+        tx.mkdir(report.parent)
+        means = evaluate(chars, methods, models, o, report, progress=not a.quiet, source=source)
     print(report.read_text())
     print(f"wrote {report} and {report.with_suffix('.csv')} ({len(chars)} characters, methods {', '.join(means)})")
     return 0
 
 
 def _evaluate_lines(a: argparse.Namespace) -> int:
-    from pdt import api
     from pdt.data.garments import garment_shapes
     from pdt.evaluation.lines_eval import LinesEvalOptions, evaluate
 
-    shapes = garment_shapes(a.data, seed=a.seed)[: a.limit or None]
-    model = api.load(a.checkpoint, device=a.device) if a.checkpoint else None
+    report = Path(a.out)
+    check_paths(inputs=[a.data, a.checkpoint], files=_report_files(report))
+    model = _model(a.checkpoint, "lines", a)
+    shapes = garment_shapes(a.data, seed=a.seed)[: a.limit]
     methods = (["pdt"] if model else []) + list(a.baseline or ["sharp"])
     o = LinesEvalOptions(points=a.points or [model.config.data.num_points if model else 2048], steps=a.steps,
                          seed=a.seed)
-    report = Path(a.out)
-    report.parent.mkdir(parents=True, exist_ok=True)
-    means = evaluate(shapes, methods, model, o, report, progress=not a.quiet, source=str(a.data))
+    with OutputSet() as tx:
+        tx.mkdir(report.parent)
+        means = evaluate(shapes, methods, model, o, report, progress=not a.quiet, source=str(a.data))
     print(report.read_text())
     print(f"wrote {report} and {report.with_suffix('.csv')} ({len(shapes)} garments, methods {', '.join(means)})")
     return 0
@@ -103,19 +131,19 @@ def add_evaluate_parser(sub) -> None:
                          "extra; oracle is PDT's pipeline with a perfect denoiser: the ceiling of what follows it; "
                          "refsnap is the pipeline with no network: the reference points feature-snapped)")
     er.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
-    er.add_argument("--limit", type=int, default=0, help="evaluate only the first K meshes")
-    er.add_argument("--resolution", type=int, default=128, help="densify resolution of the inputs")
-    er.add_argument("--points", type=int, default=8192)
-    er.add_argument("--steps", type=int, default=None)
-    er.add_argument("--threshold", type=float, default=None,
+    er.add_argument("--limit", type=integer(1), default=None, help="evaluate only the first K meshes (default: all)")
+    er.add_argument("--resolution", type=integer(16, 512), default=128, help="densify resolution of the inputs")
+    er.add_argument("--points", type=POINTS, default=8192)
+    er.add_argument("--steps", type=STEPS, default=None)
+    er.add_argument("--threshold", type=POSITIVE, default=None,
                     help="clustering radius of pdt and oracle (default: the checkpoint's, else 0.02)")
-    er.add_argument("--min-cluster", type=int, default=None,
+    er.add_argument("--min-cluster", type=integer(1), default=None,
                     help="minimum cluster size of pdt and oracle (default: the checkpoint's, else 1)")
-    er.add_argument("--feature-snap", type=float, default=None, metavar="R",
+    er.add_argument("--feature-snap", type=NON_NEGATIVE, default=None, metavar="R",
                     help="pdt's feature snapping radius in the unit box (default 0.08; 0: off; see pdt remesh)")
     er.add_argument("--all-keypoints", action="store_true",
                     help="pdt and refsnap keep every keypoint, not only those at corners (see pdt remesh)")
-    er.add_argument("--seed", type=int, default=0)
+    er.add_argument("--seed", type=SEED, default=0)
     er.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     er.add_argument("--quiet", action="store_true")
     er.set_defaults(fn=_evaluate)
@@ -126,29 +154,29 @@ def add_evaluate_parser(sub) -> None:
     ej.add_argument("--data", default=None, help="folder of glTF skins, or a ModelsResource-RigNetv1 folder")
     ej.add_argument("--split-file", default=None,
                     help="a fixed split (a shipped name such as rigs-v1, or a JSON file) instead of the hash split")
-    ej.add_argument("--procedural", type=int, default=0, metavar="N",
+    ej.add_argument("--procedural", type=integer(0, 10000), default=0, metavar="N",
                     help="also evaluate N procedural characters of --procedural-seed (never 0, the training seed)")
-    ej.add_argument("--procedural-seed", type=int, default=1000)
+    ej.add_argument("--procedural-seed", type=SEED, default=1000)
     ej.add_argument("--split", default="all", choices=["train", "val", "test", "all"],
                     help="RigNet layout: which split file; a glTF folder: the fixed-seed hash split that "
                          "training uses (data.seed, data.test_fraction); default: every character")
-    ej.add_argument("--test-fraction", type=float, default=0.1, help="glTF folder: as data.test_fraction in training")
-    ej.add_argument("--data-seed", type=int, default=0, help="glTF folder: as data.seed in training")
-    ej.add_argument("--val-fraction", type=float, default=0.0, help="glTF folder: as data.val_fraction in training")
+    ej.add_argument("--test-fraction", type=real(0.0, 1.0), default=0.1, help="glTF folder: as data.test_fraction in training")
+    ej.add_argument("--data-seed", type=SEED, default=0, help="glTF folder: as data.seed in training")
+    ej.add_argument("--val-fraction", type=real(0.0, 1.0), default=0.0, help="glTF folder: as data.val_fraction in training")
     ej.add_argument("--checkpoint", default=None, help="a PDT joints checkpoint")
     ej.add_argument("--regression", default=None, help="a checkpoint trained with model.kind=regression")
     ej.add_argument("--baseline", action="append", choices=["skeleton", "teasar"],
                     help="classical baselines (default: skeleton; teasar needs the skeletor extra)")
     ej.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
-    ej.add_argument("--limit", type=int, default=0, help="evaluate only the first K characters")
-    ej.add_argument("--tolerance", type=float, default=0.1, help="Hungarian hit radius (unit-box frame)")
-    ej.add_argument("--tight", type=float, nargs="*", default=[0.05],
+    ej.add_argument("--limit", type=integer(1), default=None, help="evaluate only the first K characters (default: all)")
+    ej.add_argument("--tolerance", type=POSITIVE, default=0.1, help="Hungarian hit radius (unit-box frame)")
+    ej.add_argument("--tight", type=POSITIVE, nargs="*", default=[0.05],
                     help="also report IoU, precision and recall at these radii (default 0.05)")
-    ej.add_argument("--threshold", type=float, default=None, help="PDT clustering radius (default: the checkpoint's)")
-    ej.add_argument("--min-cluster", type=int, default=None, help="PDT smallest cluster (default: the checkpoint's)")
-    ej.add_argument("--points", type=int, default=None)
-    ej.add_argument("--steps", type=int, default=None)
-    ej.add_argument("--seed", type=int, default=0)
+    ej.add_argument("--threshold", type=POSITIVE, default=None, help="PDT clustering radius (default: the checkpoint's)")
+    ej.add_argument("--min-cluster", type=integer(1), default=None, help="PDT smallest cluster (default: the checkpoint's)")
+    ej.add_argument("--points", type=POINTS, default=None)
+    ej.add_argument("--steps", type=STEPS, default=None)
+    ej.add_argument("--seed", type=SEED, default=0)
     ej.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ej.add_argument("--quiet", action="store_true")
     ej.set_defaults(fn=_evaluate_joints)
@@ -159,12 +187,12 @@ def add_evaluate_parser(sub) -> None:
     el.add_argument("--data", required=True, help="folder of garments (*_sim_segmentation.txt beside each mesh)")
     el.add_argument("--checkpoint", default=None, help="a lines checkpoint")
     el.add_argument("--baseline", action="append", choices=["sharp"], help="classical baselines (default: sharp)")
-    el.add_argument("--points", type=int, nargs="+", default=None,
+    el.add_argument("--points", type=POINTS, nargs="+", default=None,
                     help="PDT reference-point counts, e.g. 2048 4096 8192 (default: the checkpoint's)")
     el.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")
-    el.add_argument("--limit", type=int, default=0)
-    el.add_argument("--steps", type=int, default=None)
-    el.add_argument("--seed", type=int, default=0)
+    el.add_argument("--limit", type=integer(1), default=None, help="evaluate only the first K garments (default: all)")
+    el.add_argument("--steps", type=STEPS, default=None)
+    el.add_argument("--seed", type=SEED, default=0)
     el.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     el.add_argument("--quiet", action="store_true")
     el.set_defaults(fn=_evaluate_lines)

@@ -25,6 +25,7 @@ from pdt.errors import PdtError
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
 POINT_SUFFIXES = (".npy", ".xyz")
 SAVE_MESH_SUFFIXES = (".obj", ".ply", ".glb", ".off", ".stl")
+MAX_COORDINATE = 1e12  # |x| beyond this: squared distances overflow float32 work and extents lose precision
 
 
 @dataclass
@@ -86,6 +87,11 @@ def load_mesh(path: str | os.PathLike, require_faces: bool = False) -> Mesh:
         mesh = Mesh(_load_xyz(path), None)
     elif suffix == ".obj":
         mesh = read_obj(path)
+    elif suffix == ".ply":
+        mesh = _load_ply(path)
+    elif suffix == ".stl":
+        _check_stl(path)
+        mesh = _load_trimesh(path)
     elif suffix in MESH_SUFFIXES:
         mesh = _load_trimesh(path)
     else:
@@ -187,6 +193,41 @@ def _load_xyz(path: Path) -> np.ndarray:
     return np.ascontiguousarray(arr[:, :3])
 
 
+def _load_ply(path: Path) -> Mesh:
+    """A PLY mesh (trimesh) or, with no face element, a point cloud (`load_points_ply`), checked
+    against its header: a file whose body holds fewer vertices or faces than the header declares
+    is truncated, not a smaller shape."""
+    data = read_input_bytes(path)
+    _, elements, _ = _parse_ply_header(path, data)
+    counts = {name: count for name, count, _ in elements}
+    if "vertex" not in counts:
+        raise PdtError(f"{path}: has no vertex element")
+    if not counts.get("face"):
+        return Mesh(load_points_ply(path)[0], None)
+    mesh = _load_trimesh(path)
+    got_f = 0 if mesh.faces is None else len(mesh.faces)
+    if len(mesh.vertices) != counts["vertex"] or got_f < counts["face"]:
+        raise PdtError(f"{path}: truncated or corrupt PLY (the header declares {counts['vertex']} vertices and "
+                       f"{counts['face']} faces; read {len(mesh.vertices)} and {got_f})")
+    return mesh
+
+
+def _check_stl(path: Path) -> None:
+    """A binary STL's size must match the triangle count in its header (80-byte header, uint32
+    count, 50 bytes a triangle); an ASCII one starts with "solid" and holds "facet" records."""
+    data = read_input_bytes(path)
+    n = int.from_bytes(data[80:84], "little") if len(data) >= 84 else -1
+    if len(data) >= 84 and len(data) == 84 + 50 * n:
+        return
+    head = data[:512].lstrip().lower()
+    if head.startswith(b"solid") and (b"facet" in data[:4096].lower() or len(data) < 4096):
+        return
+    if n >= 0 and not head.startswith(b"solid"):
+        raise PdtError(f"{path}: truncated or corrupt binary STL (its header declares {n} triangles, "
+                       f"{84 + 50 * n} bytes; the file has {len(data)})")
+    raise PdtError(f"{path}: not an STL file (neither a binary STL of the right size nor ASCII 'solid' records)")
+
+
 def _load_trimesh(path: Path) -> Mesh:
     try:
         loaded = trimesh.load(str(path), process=False)
@@ -229,6 +270,10 @@ def _check(path: Path, mesh: Mesh) -> None:
     bad = ~np.isfinite(v).all(axis=1)
     if bad.any():
         raise PdtError(f"{path}: {int(bad.sum())} vertices have NaN or infinite coordinates (first is vertex {int(np.argmax(bad))})")
+    big = (np.abs(v) > MAX_COORDINATE).any(axis=1)
+    if big.any():
+        raise PdtError(f"{path}: {int(big.sum())} vertices have coordinates beyond +-{MAX_COORDINATE:.0e} (first is "
+                       f"vertex {int(np.argmax(big))}); pdt cannot measure such a shape reliably: rescale it")
     if mesh.faces is not None:
         f = mesh.faces
         if f.min() < 0 or f.max() >= len(v):
@@ -269,6 +314,8 @@ def load_points_ply(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.n
     extra = {n: table[n].astype(table[n].dtype.newbyteorder("=")) for n in names if n not in ("x", "y", "z")}
     if not np.isfinite(points).all():
         raise PdtError(f"{path}: points have NaN or infinite coordinates")
+    if len(points) and np.abs(points).max() > MAX_COORDINATE:
+        raise PdtError(f"{path}: points have coordinates beyond +-{MAX_COORDINATE:.0e}; rescale them")
     return points, extra
 
 
@@ -424,6 +471,14 @@ class OutputSet:
                 d.rmdir()
             except OSError:
                 pass
+
+
+def make_folder(folder: str | os.PathLike) -> Path:
+    """mkdir -p, through the active `OutputSet` (removed again if its command fails) if there is one."""
+    if OutputSet._active is not None:
+        return OutputSet._active.mkdir(folder)
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    return Path(folder)
 
 
 def atomic_write(path: str | os.PathLike, write_fn: Callable[[Path], None]) -> Path:

@@ -62,6 +62,20 @@ def to_scene(obj, **kw) -> Scene:
     return load_scene(list(obj), **kw)
 
 
+def _check_coordinates(path: Path, layers: list[Layer]) -> None:
+    """PdtError when a layer read from `path` holds NaN, infinite or absurdly large coordinates (readers
+    of rigs and polylines do not all go through load_mesh's check): a picture of them would be empty or
+    an HTML page with inf in it."""
+    from pdt.geometry.io import MAX_COORDINATE
+
+    for layer in layers:
+        for name, value in vars(layer).items():
+            if isinstance(value, np.ndarray) and value.dtype.kind == "f" and value.size:
+                if not np.isfinite(value).all() or np.abs(value).max() > MAX_COORDINATE:
+                    raise PdtError(f"{path}: {layer.name} ({name}) has NaN, infinite or coordinates beyond "
+                                   f"+-{MAX_COORDINATE:.0e}")
+
+
 def load_scene(files, layout: str = "side", siblings: bool = True, title: str | None = None) -> Scene:
     """Load pdt outputs (paths: files or `pdt sample` directories) into one Scene.
 
@@ -79,6 +93,7 @@ def load_scene(files, layout: str = "side", siblings: bool = True, title: str | 
     groups: list[list[Layer]] = []
     for g, path in enumerate(paths):
         layers = load_layers(path, siblings=siblings, exclude=given)
+        _check_coordinates(path, layers)
         for layer in layers:
             layer.group = g
             layer.source = layer.source or str(path)
