@@ -2,13 +2,16 @@
 
 A checkpoint is one safetensors file: tensors (model weights, EMA weights, optimiser moments, the
 torch RNG state) plus, in its JSON header metadata, the config and the training state (step,
-optimiser hyper-parameters, numpy RNG state). Nothing is unpickled on load. Writes are atomic.
+optimiser hyper-parameters, numpy RNG state). Nothing is unpickled on load. Writes are atomic: the
+file is written beside its destination under a temporary name (`pdt.geometry.io.temporary_path`, which
+carries the writer's pid, so a process killed mid-save leaves a leftover that the next save or the next
+run removes) and renamed onto it once complete, so a crash leaves the previous checkpoint whole. Loading
+refuses weights that hold NaN or infinite values, as a diverged run writes them.
 """
 from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +21,7 @@ from safetensors.torch import load_file, save_file
 
 from pdt.config import Config
 from pdt.errors import PdtError
+from pdt.geometry.io import temporary_path
 
 FORMAT = "pdt-checkpoint-1"
 
@@ -28,15 +32,35 @@ def save_checkpoint(path: str | Path, config: Config, tensors: dict[str, torch.T
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"format": FORMAT, "config": config.to_json(), "state": json.dumps(state)}
     flat = {k: v.detach().contiguous().cpu() for k, v in tensors.items()}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    tmp = temporary_path(path)
     try:
-        save_file(flat, tmp, metadata=meta)
+        save_file(flat, str(tmp), metadata=meta)  # looked up here, so tests can stand in a writer killed mid-way
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a checkpoint gets the usual permissions
+        with open(tmp, "rb+") as f:  # on disk before the rename: a power cut leaves the old file or the new one
+            os.fsync(f.fileno())
         os.replace(tmp, path)
+    except (OSError, SafetensorError) as e:
+        raise PdtError(f"checkpoint {path}: cannot be written ({_short(e)})") from None
     finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        tmp.unlink(missing_ok=True)
+    _fsync_dir(path.parent)
     return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename in `folder` durable (best effort: not every system can open a folder)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None = None, *, half: bool = False,
@@ -126,7 +150,24 @@ def load_checkpoint(path: str | Path) -> tuple[Config, dict[str, torch.Tensor], 
         state = json.loads(meta["state"])
     except (KeyError, json.JSONDecodeError) as e:
         raise PdtError(f"checkpoint {path}: broken metadata ({_short(e)})") from None
+    _check_finite(path, tensors)
     return config, tensors, state
+
+
+def non_finite(tensors: dict[str, torch.Tensor]) -> list[str]:
+    """The names (sorted) of the floating tensors in `tensors` that hold NaN or infinite values."""
+    return [k for k in sorted(tensors) if tensors[k].is_floating_point() and not torch.isfinite(tensors[k]).all()]
+
+
+def _check_finite(path: Path, tensors: dict[str, torch.Tensor]) -> None:
+    """PdtError naming the first (by name) floating tensor holding NaN or inf: the weights, EMA weights
+    and optimiser moments of a run that diverged, which would only spread NaN into sampling, export or
+    a resumed run (and, resumed, overwrite the checkpoint with more of them)."""
+    bad = non_finite(tensors)
+    if bad:
+        more = f" (and {len(bad) - 1} more tensors)" if len(bad) > 1 else ""
+        raise PdtError(f"checkpoint {path}: tensor {bad[0]} holds NaN or infinite values{more}; the run diverged "
+                       "before this save: use an earlier checkpoint or train again")
 
 
 def split_prefix(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -167,7 +168,11 @@ class TrainConfig:
     precision: str = "float32"  # float32 | bfloat16 (autocast)
     seed: int = 0
     log_every: int = 10
-    save_every: int = 0  # 0: only at the end
+    save_every: int = 0  # also save checkpoint.safetensors every save_every steps (0: off)
+    # save checkpoint.safetensors whenever this much wall time has passed since the last save (0: off),
+    # besides every save_every steps and at the end, so a killed run loses at most this much; --resume
+    # continues from the last save exactly (saving does not change the result)
+    save_minutes: float = 5.0
     # keep every periodic save as checkpoint-step<N>.safetensors besides the rolling checkpoint
     # (for quality-against-steps curves and for shipping an earlier step of a constant-LR run)
     snapshots: bool = False
@@ -197,6 +202,8 @@ class TrainConfig:
         _check(self.grad_clip >= 0 and self.warmup_steps >= 0, "train.grad_clip and train.warmup_steps must be >= 0")
         _check(0 <= self.decay_steps <= self.steps, "train.decay_steps must be in [0, train.steps]")
         _check(self.log_every >= 1 and self.save_every >= 0, "train.log_every must be >= 1, train.save_every >= 0")
+        _check(math.isfinite(self.save_minutes) and self.save_minutes >= 0,
+               f"train.save_minutes must be a finite number >= 0 (0: no timed saves); got {self.save_minutes!r}")
 
 
 @dataclass

@@ -4,6 +4,10 @@ Data are keyed by the global sample number: sample g of the run draws its shape 
 reference points from an RNG seeded with (data seed, g). Every rank and every DataLoader worker
 therefore draws what it would have drawn in an uninterrupted run, which is what makes `--resume`
 exact without replaying data.
+
+Checkpoints are written every train.save_minutes of wall time (and every train.save_every steps) as
+well as at the end, each by an atomic rename, so a run killed at any moment (kill -9 mid-save too)
+resumes with `--resume` from its last save and ends with the weights of an uninterrupted run.
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from pdt.checkpoint import load_checkpoint, load_weights, save_checkpoint, split_prefix
+from pdt.checkpoint import load_checkpoint, load_weights, non_finite, save_checkpoint, split_prefix
 from pdt.config import Config
 from pdt.data.dataset import ShapeDataset, cached_shapes
 from pdt.data.artist import find_meshes, preprocess, split_by_file
@@ -31,6 +35,7 @@ from pdt.data.procedural import procedural_shapes
 from pdt.diffusion.ddpm import Diffusion
 from pdt.diffusion.schedules import get_schedule
 from pdt.errors import PdtError
+from pdt.geometry.io import remove_stale_temporaries
 from pdt.models import fused_attention
 from pdt.models.denoiser import Denoiser
 from pdt.models.regressor import Regressor
@@ -167,6 +172,8 @@ class Trainer:
         self.diffusion = build_diffusion(cfg)
         self.shapes = shapes if shapes is not None else build_shapes(cfg, progress and self.rank == 0)
         self.step = 0
+        if self.rank == 0:  # what a run killed mid-save left here (temporary files of dead processes)
+            remove_stale_temporaries(self.out_dir)
         if cfg.train.precision == "bfloat16" and self.device.type == "cpu":
             _prepare_fused_attention(progress and self.rank == 0)
         if cfg.train.init and not resume:
@@ -240,6 +247,7 @@ class Trainer:
         bar = tqdm(total=tc.steps, initial=self.step, desc="train", disable=not (main and self.progress),
                    dynamic_ncols=True)
         start, last_t, last_step, losses = time.time(), time.time(), self.step, []
+        last_save = time.monotonic()
         for batch in loader:
             losses.append(self.train_step(batch))
             bar.update(1)
@@ -258,10 +266,14 @@ class Trainer:
                         for k in ("loss", "lr", "shapes_per_s"):
                             tb.add_scalar(k, rec[k], self.step)
                 last_t, last_step, losses = now, self.step, []
-            if main and tc.save_every and self.step % tc.save_every == 0:
+            on_step = bool(tc.save_every) and self.step % tc.save_every == 0
+            on_time = tc.save_minutes > 0 and time.monotonic() - last_save >= 60 * tc.save_minutes
+            last = stop_early or self.step >= tc.steps  # saved after the loop anyway
+            if main and (on_step or on_time) and not last:
                 self.save()
-                if tc.snapshots:
-                    self.save(self.out_dir / f"checkpoint-step{self.step}.safetensors")
+                last_save = time.monotonic()  # the next save_minutes count from the end of this save
+            if main and on_step and tc.snapshots:
+                self.save(self.out_dir / f"checkpoint-step{self.step}.safetensors")
             if stop_early:
                 break
         bar.close()
@@ -287,6 +299,10 @@ class Trainer:
             for name, v in s.items():
                 tensors[f"optim.{i}.{name}"] = v if torch.is_tensor(v) else torch.tensor(v)
         tensors["rng.torch"] = torch.get_rng_state()
+        bad = non_finite(tensors)
+        if bad:  # keep the last good checkpoint rather than overwrite it with weights no one can load
+            raise PdtError(f"training diverged by step {self.step}: tensor {bad[0]} holds NaN or infinite values; "
+                           f"{path} was not written (an existing one is the last good save)")
         groups = [{k: v for k, v in g.items() if k != "params"} for g in opt_state["param_groups"]]
         state = {"step": self.step, "optim_groups": groups, "num_params": len(index)}
         return save_checkpoint(path, self.cfg, tensors, state)
