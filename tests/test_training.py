@@ -199,7 +199,7 @@ def test_export_keeps_the_ema_weights_and_refuses_resume(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
     r = subprocess.run([sys.executable, "-m", "pdt.cli", "export", str(tmp_path / "nothing.safetensors"), "-o",
                         str(tmp_path / "x.safetensors")], capture_output=True, text=True, env=env, timeout=300)
-    assert r.returncode != 0 and "no such file" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode != 0 and "not found" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "x.safetensors").exists()
 
 

@@ -341,7 +341,12 @@ def load_config(name_or_path: str | Path, overrides: list[str] | None = None) ->
     """A shipped preset by name (see `preset_names()`) or a JSON file, then dotted overrides."""
     path = Path(name_or_path)
     if path.suffix == ".json" and path.exists():
-        text, preset = path.read_text(), path.stem
+        from pdt.geometry.io import read_input_bytes
+
+        try:
+            text, preset = read_input_bytes(path).decode("utf-8"), path.stem
+        except UnicodeDecodeError:
+            raise PdtError(f"config {path}: not a text file") from None
     elif str(name_or_path) in preset_names():
         text = resources.files("pdt.presets").joinpath(f"{name_or_path}.json").read_text()
         preset = str(name_or_path)
@@ -351,5 +356,8 @@ def load_config(name_or_path: str | Path, overrides: list[str] | None = None) ->
         d = json.loads(text)
     except json.JSONDecodeError as e:
         raise PdtError(f"config {path}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    if not isinstance(d, dict):
+        raise PdtError(f"config {path}: expected a JSON object of sections (e.g. {{\"train\": {{...}}}}), got a "
+                       f"JSON {type(d).__name__}")
     d.setdefault("preset", preset)
     return Config.from_dict(d).override(overrides or [])

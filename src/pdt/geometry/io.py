@@ -309,7 +309,7 @@ def load_points_ply(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.n
                 raise ValueError(f"file is truncated ({len(body)} bytes of {count * dtype.itemsize})")
             table = np.frombuffer(body, dtype=dtype, count=count)
     except (ValueError, TypeError, UnicodeDecodeError) as exc:
-        raise PdtError(f"{path}: cannot read PLY vertices ({exc})") from None
+        raise PdtError(f"{path}: truncated or corrupt PLY; cannot read its vertices ({exc})") from None
     points = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
     extra = {n: table[n].astype(table[n].dtype.newbyteorder("=")) for n in names if n not in ("x", "y", "z")}
     if not np.isfinite(points).all():

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pdt.geometry.io import make_folder
 from pdt.errors import PdtError
 from pdt.viz.loaders import to_scene
 from pdt.viz.scene import MeshLayer, PointLayer, Scene, SegmentLayer, TrajectoryLayer
@@ -222,8 +223,7 @@ def report_figure(report, name: str, files=None, *, figures=None, alt: str | Non
         raise PdtError("report_figure: give either files or figures")
     report = Path(report)
     slug = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "figure"
-    folder = report.parent / f"{report.stem}_figures"
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = make_folder(report.parent / f"{report.stem}_figures")  # removed again if the command fails
     png = folder / f"{slug}.png"
     if figures is not None:
         compare(figures, png, **opts)
