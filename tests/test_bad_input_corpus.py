@@ -361,3 +361,20 @@ def test_entry_point(tmp_path, argv, needle):
     lines = [s for s in r.stderr.splitlines() if s.strip()]
     assert r.returncode == 1 and len(lines) == 1 and lines[0].startswith("pdt: error:") and needle in lines[0], r.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_failed_demo_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """`pdt demo` reads its outputs back (the viewer page), so they are written as it goes; a failure at
+    the last step (here the picture) removes every one of them and the folders it made."""
+    import pdt.viz.render as render
+
+    def broken(*args, **kwargs):
+        from pdt.errors import PdtError
+
+        raise PdtError("picture failed on purpose")
+
+    monkeypatch.setattr(render, "compare", broken)
+    rc = main(["demo", "-o", str(tmp_path / "a" / "demo"), "--steps", "2", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "picture failed on purpose" in err, err
+    assert list(tmp_path.iterdir()) == [], list(tmp_path.rglob("*"))

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from pdt.cli_checks import SEED, STEPS, check_paths, real
+from pdt.geometry.io import OutputSet
 
 DEMO_SEEDS = {"remesh": 7, "rig": 12, "lines": 5}  # the built-in inputs (procedural, made on the spot)
 
@@ -15,6 +16,14 @@ def _demo(a: argparse.Namespace) -> int:
     with --train the old job: train the tiny preset briefly and transform a shape."""
     if a.train:
         return _demo_train(a)
+    out = Path(a.out)
+    check_paths(folders=[out, out / "inputs"])
+    with OutputSet(defer=False) as tx:  # a failure removes what the demo wrote so far
+        tx.mkdir(out / "inputs")
+        return _demo_run(a, out)
+
+
+def _demo_run(a: argparse.Namespace, out: Path) -> int:
     import time
 
     from pdt import api
@@ -29,10 +38,7 @@ def _demo(a: argparse.Namespace) -> int:
     from pdt.viz.render import compare
     from pdt.viz.viewer import view
 
-    out = Path(a.out)
-    check_paths(folders=[out, out / "inputs"])
     inputs = out / "inputs"
-    inputs.mkdir(parents=True, exist_ok=True)
     say = (lambda *x: None) if a.quiet else (lambda msg: print(msg, flush=True))
     written, figures = [], []
     t0 = time.time()

@@ -425,12 +425,18 @@ class OutputSet:
     """All of one command's outputs, or none: inside `with OutputSet():`, every `atomic_write` leaves
     its complete temporary file in place and registers it; leaving the block normally renames them all
     onto their destinations, leaving it by an exception removes them (and the folders made with
-    `mkdir`), so a failure after the first output was computed leaves nothing behind."""
+    `mkdir`), so a failure after the first output was computed leaves nothing behind.
+
+    With `defer=False` (a command that reads its own outputs back, such as `pdt demo`) each output is
+    renamed into place at once, and a failure removes the outputs that did not exist before.
+    """
 
     _active: "OutputSet | None" = None
 
-    def __init__(self) -> None:
+    def __init__(self, defer: bool = True) -> None:
+        self.defer = defer
         self.staged: list[tuple[Path, Path]] = []
+        self.created: list[Path] = []
         self.made: list[Path] = []
 
     def mkdir(self, folder: str | os.PathLike) -> Path:
@@ -464,7 +470,7 @@ class OutputSet:
         return False
 
     def _rollback(self) -> None:
-        for tmp, _ in self.staged:
+        for tmp in [t for t, _ in self.staged] + self.created:
             Path(tmp).unlink(missing_ok=True)
         for d in self.made:  # deepest first
             try:
@@ -497,9 +503,12 @@ def atomic_write(path: str | os.PathLike, write_fn: Callable[[Path], None]) -> P
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
-        if OutputSet._active is not None:
-            OutputSet._active.staged.append((tmp, path))
+        active = OutputSet._active
+        if active is not None and active.defer:
+            active.staged.append((tmp, path))
         else:
+            if active is not None and not path.exists():
+                active.created.append(path)
             os.replace(tmp, path)
     except OSError as exc:
         tmp.unlink(missing_ok=True)
