@@ -14,7 +14,7 @@ import numpy as np
 
 from pdt.cli_demo import add_demo_parser
 from pdt.cli_evaluate import add_evaluate_parser
-from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, Parser, check_paths, integer
+from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, Parser, check_paths, integer, real
 from pdt.errors import PdtError
 from pdt.geometry.io import OutputSet
 
@@ -125,15 +125,16 @@ def _remesh(a: argparse.Namespace) -> int:
     model = _task_model(a, "remesh") if keypoints is None else None
     res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
                  min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
-                 corners=not a.all_keypoints, progress=not a.quiet)
+                 corners=not a.all_keypoints, max_error=a.max_error, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     with OutputSet() as tx:
         tx.mkdir(out.parent)
         save_points_ply(kp_path, res.keypoints)
         save_mesh(out, res.mesh)
+    error = f", within {res.error:.2%} of the input's diagonal (Hausdorff)" if a.max_error else ""
     print(f"{len(mesh.vertices)} vertices -> {len(res.keypoints)} keypoints -> {len(res.mesh.vertices)} vertices, "
-          f"{len(res.mesh.faces)} faces; wrote {out} and {kp_path}")
+          f"{len(res.mesh.faces)} faces{error}; wrote {out} and {kp_path}")
     return 0
 
 
@@ -288,6 +289,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--feature-snap", type=NON_NEGATIVE, default=None, metavar="R",
                    help="move keypoints onto the nearest corner or crease within R (unit box) before snapping "
                         "them to vertices; 0: off (default: 0.08 for predicted keypoints, 0 for --keypoints)")
+    r.add_argument("--max-error", type=real(0.0, 1.0), default=0.01, metavar="E",
+                   help="keep the output within E times the input's bounding-box diagonal of the input (two-sided "
+                        "Hausdorff): more input vertices are kept where the keypoints leave parts uncovered "
+                        "(default 0.01; 0: no bound, the keypoints alone)")
     r.add_argument("--all-keypoints", action="store_true",
                    help="keep every predicted keypoint (default: only those at corners of the input, where it "
                         "has corners; see the README)")

@@ -39,12 +39,16 @@ from pdt.geometry.weld import weld
 class RemeshResult:
     mesh: Mesh | None  # the low-poly mesh (None for a point-cloud input)
     keypoints: np.ndarray  # (K, 3) the keypoints that were snapped to vertices, input coordinates
-    locked: np.ndarray  # (L,) input vertex indices the keypoints snapped to (deduplicated; the first
-    # of each set of coincident input vertices)
+    locked: np.ndarray  # (L,) input vertex indices locked in QEM: those the keypoints snapped to, and
+    # those added to hold --max-error (deduplicated; the first of each set of coincident input vertices)
     notes: list[str] = field(default_factory=list)
+    error: float = float("nan")  # measured two-sided Hausdorff distance to the input, / its bbox diagonal
+    added: int = 0  # vertices locked beyond the keypoints to stay within max_error
+    intersections: int = 0  # crossing face pairs the output has beyond the input's own
 
 
 FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
+MAX_ERROR = 0.01  # default two-sided Hausdorff bound of the output, as a fraction of the input's bbox diagonal
 CORNER_SHARE = 0.05  # below this share of keypoints at corners, an input counts as smooth (all are kept)
 
 
@@ -88,7 +92,7 @@ def snapped_clusters(points: np.ndarray, mesh: Mesh, norm, radius: float, thresh
 def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_points: int | None = None,
            steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None,
            seed: int = 0, target_faces: int | None = None, feature_snap: float | None = None,
-           corners: bool = True, progress: bool = False) -> RemeshResult:
+           corners: bool = True, max_error: float | None = MAX_ERROR, progress: bool = False) -> RemeshResult:
     """Remesh `mesh` from PDT keypoints (a loaded model) or from given `keypoints` (K, 3).
 
     feature_snap: a radius in the input's unit-box frame; points are moved onto the nearest corner
@@ -96,7 +100,10 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
     the keypoints), then snapped to its vertices; 0 turns it off. None: FEATURE_SNAP for predicted
     keypoints, 0 for given ones (taken as exact).
     corners: keep only the predicted keypoints at corners of the input (where it has corners; see
-    the module docstring); False keeps every keypoint (`--all-keypoints`)."""
+    the module docstring); False keeps every keypoint (`--all-keypoints`).
+    max_error: hold the output within this two-sided Hausdorff distance of the input, as a fraction
+    of its bounding-box diagonal, by locking more input vertices where the keypoints leave the
+    surface uncovered (`bounded_qem`); 0 or None: no bound (QEM keeps the keypoints alone)."""
     if feature_snap is None:
         feature_snap = FEATURE_SNAP if keypoints is None else 0.0
     if min_cluster is not None and min_cluster < 1:
@@ -137,10 +144,104 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
     if len(faces) == 0:
         raise PdtError("every face is degenerate (repeated vertices): nothing to remesh")
     locked = snap_to_vertices(keypoints, vertices)
-    q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    q, locked, fid = bounded_qem(vertices, faces, locked, target_faces=target_faces,
+                                 bound=max_error * diagonal if max_error else np.inf)
     extra = len(q.vertices) - len(q.locked)
     if extra:
         notes.append(f"{extra} unlocked vertices could not be collapsed without a fold-over or a topology change")
+    if fid.added:
+        notes.append(f"kept {fid.added} more input vertices where the keypoints left the surface uncovered "
+                     f"({fid.rounds} rounds), to stay within --max-error {max_error:g} of the diagonal")
+    if fid.error > fid.bound:
+        notes.append(f"the output deviates {fid.error / diagonal:.3%} of the diagonal from the input, over the "
+                     f"bound of {max_error:.3%}")
+    if fid.components_out != fid.components_in:
+        notes.append(f"the output has {fid.components_out} connected pieces where the input has {fid.components_in}")
     first = np.empty(len(vertices), dtype=np.int64)  # welded vertex -> its first input vertex
     first[inverse[::-1]] = np.arange(len(inverse))[::-1]
-    return RemeshResult(Mesh(q.vertices, q.faces), keypoints, first[locked], notes)
+    return RemeshResult(Mesh(q.vertices, q.faces), keypoints, first[locked], notes,
+                        error=fid.error / diagonal if diagonal > 0 else 0.0, added=fid.added,
+                        intersections=fid.intersections)
+
+
+@dataclass
+class Fidelity:
+    error: float  # two-sided Hausdorff distance of the output from the input (input units)
+    bound: float  # the bound it was held to (input units; inf: none)
+    added: int  # input vertices locked beyond the keypoints to meet it
+    rounds: int  # QEM runs
+    components_in: int
+    components_out: int
+    intersections: int  # face pairs of the output that cross (beyond the input's own)
+
+
+MAX_ROUNDS = 12
+
+
+def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
+                bound: float = np.inf, samples: int = 20000):
+    """Constrained QEM held to a two-sided Hausdorff `bound` (input units): after each decimation the
+    output is measured against the input (`pdt.geometry.fidelity.hausdorff`), and the input vertices
+    nearest to where it strays (input parts the output lost, output surface that cuts through air) or
+    where its faces cross each other are locked too, thinned to one per `bound`-sized region, until
+    the output is within the bound, crosses no more faces than the input, and keeps its pieces; at
+    most MAX_ROUNDS runs (the last locks every straying vertex). Returns (QEMResult, locked indices,
+    Fidelity)."""
+    from pdt.geometry.fidelity import components, hausdorff, self_intersections
+    from pdt.geometry.proximity import SurfaceQuery
+
+    locked = np.unique(np.asarray(locked, dtype=np.int64))
+    tree = cKDTree(vertices)
+    query = SurfaceQuery(vertices, faces) if np.isfinite(bound) else None
+    comps_in = components(faces, len(vertices))
+    base_crossings = None
+    start = len(locked)
+    for rounds in range(1, MAX_ROUNDS + 1):
+        q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
+        comps_out = components(q.faces, len(q.vertices))
+        if query is None:
+            return q, locked, Fidelity(np.nan, bound, 0, rounds, comps_in, comps_out, 0)
+        dev = hausdorff(vertices, faces, q.vertices, q.faces, bound, samples=samples, in_query=query)
+        crossing = self_intersections(q.vertices, q.faces)
+        if len(crossing) and base_crossings is None:
+            base_crossings = len(self_intersections(vertices, faces))
+        extra_crossings = max(0, len(crossing) - (base_crossings or 0))
+        ok = dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in
+        if ok or rounds == MAX_ROUNDS:
+            return q, locked, Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out,
+                                       extra_crossings)
+        stray = [dev.far_input, dev.far_output]
+        if extra_crossings:
+            stray.append(q.vertices[q.faces[np.unique(crossing.ravel())]].mean(axis=1))
+        pts = np.concatenate([x for x in stray if len(x)]) if any(len(x) for x in stray) else np.zeros((0, 3))
+        if comps_out < comps_in:  # a lost piece (cannot happen with locked corners; kept as a guard)
+            pts = np.concatenate([pts, vertices[faces[:: max(1, len(faces) // 64)].ravel()]])
+        _, near = tree.query(pts) if len(pts) else (None, np.zeros(0, dtype=np.int64))
+        near = np.asarray(near, dtype=np.int64)
+        if rounds < MAX_ROUNDS - 1:
+            near = _thin(vertices, near, bound)
+        new = np.setdiff1d(near, locked)
+        if len(new) == 0:
+            return q, locked, Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out,
+                                       extra_crossings)
+        locked = np.union1d(locked, new)
+    raise AssertionError("unreachable")
+
+
+def _thin(vertices: np.ndarray, candidates: np.ndarray, radius: float) -> np.ndarray:
+    """Of the candidate vertex indices (worst first), those with no earlier chosen one within `radius`."""
+    chosen: list[int] = []
+    seen = set()
+    pts = []
+    for c in candidates:
+        c = int(c)
+        if c in seen:
+            continue
+        seen.add(c)
+        p = vertices[c]
+        if pts and np.min(np.linalg.norm(np.asarray(pts) - p, axis=1)) < radius:
+            continue
+        chosen.append(c)
+        pts.append(p)
+    return np.asarray(chosen, dtype=np.int64)

@@ -1,0 +1,106 @@
+"""The remeshing fidelity guarantee (`pdt remesh --max-error`, default 1% of the bounding-box diagonal):
+the output stays within the bound of its input (two-sided Hausdorff), keeps its pieces and crosses no
+faces the input did not, even when the keypoints leave whole parts uncovered.
+
+The sweep runs over every shared low-poly mesh, raw and densified, with hostile keypoints: only the
+input vertices of the upper half of the shape (the failure the guarantee exists for: the network
+covering one part and QEM collapsing the other into it). Each output is measured again here with
+more samples and another seed than the remesher used."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pdt.apps.remesh import MAX_ERROR, remesh
+from pdt.geometry.densify import densify
+from pdt.geometry.fidelity import components, hausdorff, self_intersections
+from pdt.geometry.io import Mesh, load_mesh
+from pdt.geometry.proximity import SurfaceQuery
+from pdt.geometry.weld import weld
+
+LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+MESHES = sorted(p for p in LOWPOLY.rglob("*.glb")) if LOWPOLY.is_dir() else []
+DENSIFY_RESOLUTION = 64  # the sweep's densified inputs (the evaluation's are 128; 64 keeps the suite short)
+
+
+def _need_data():
+    if not MESHES:
+        pytest.skip(f"the shared low-poly meshes are not here ({LOWPOLY})")
+
+
+def _upper_half_keypoints(mesh: Mesh) -> np.ndarray:
+    y = mesh.vertices[:, 1]
+    return mesh.vertices[y >= np.median(y)]
+
+
+def _check(mesh: Mesh, res, name: str) -> dict:
+    v, f, _ = weld(mesh.vertices, mesh.faces, 0.0)
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    out = res.mesh
+    dev = hausdorff(v, f, out.vertices, out.faces, samples=40000, seed=123)
+    crossings_out = len(self_intersections(out.vertices, out.faces))
+    crossings_in = len(self_intersections(v, f)) if crossings_out else 0
+    return dict(name=name, error=dev.distance / diag, reported=res.error, faces=len(out.faces),
+                pieces=(components(f, len(v)), components(out.faces, len(out.vertices))),
+                crossings=crossings_out - crossings_in)
+
+
+def _sweep(densified: bool):
+    _need_data()
+    failures, rows = [], []
+    for path in MESHES:
+        mesh = load_mesh(path)
+        if densified:
+            mesh = Mesh(*densify(mesh.vertices, mesh.faces, resolution=DENSIFY_RESOLUTION))
+        res = remesh(mesh, keypoints=_upper_half_keypoints(mesh))
+        row = _check(mesh, res, path.relative_to(LOWPOLY).as_posix())
+        rows.append(row)
+        # 5% slack over the bound for the sampling of the independent measurement
+        if row["error"] > MAX_ERROR * 1.05 or row["pieces"][1] < row["pieces"][0] or row["crossings"] > 0:
+            failures.append(row)
+    assert not failures, f"{len(failures)} of {len(rows)} outputs break the guarantee: {failures[:5]}"
+    return rows
+
+
+def test_guarantee_on_every_raw_lowpoly_mesh():
+    rows = _sweep(densified=False)
+    assert len(rows) == len(MESHES) >= 200
+
+
+def test_guarantee_on_every_densified_lowpoly_mesh():
+    rows = _sweep(densified=True)
+    assert len(rows) == len(MESHES)
+
+
+def test_without_the_bound_the_same_keypoints_lose_parts():
+    """The control: the same hostile keypoints with max_error=0 (QEM alone) stray far beyond 1% on
+    most meshes, so the sweep above tests the guarantee, not easy inputs."""
+    _need_data()
+    over = []
+    for path in MESHES[::10]:
+        mesh = load_mesh(path)
+        res = remesh(mesh, keypoints=_upper_half_keypoints(mesh), max_error=0)
+        over.append(_check(mesh, res, path.name)["error"] > 5 * MAX_ERROR)
+    assert np.mean(over) > 0.5, f"{sum(over)} of {len(over)}"
+
+
+def test_gravestone_keeps_its_base_with_the_shipped_model(tmp_path):
+    """The report that started this: the shipped model's keypoints all lie on the cross, and plain
+    constrained QEM collapsed the stepped base into the shaft (31% of the diagonal off). With the
+    default bound the output stays within 1% and keeps the base; the control (max_error=0) loses it."""
+    from pdt import api
+    from pdt.checkpoints import builtin_checkpoint
+
+    _need_data()
+    path = LOWPOLY / "kenney" / "Graveyard_Kit_0.2" / "gravestoneCrossLarge.glb"
+    mesh = load_mesh(path)
+    model = api.load(builtin_checkpoint("remesh"))
+    bare = remesh(mesh, model=model, steps=100, max_error=0)
+    bounded = remesh(mesh, model=model, steps=100)
+    lost, kept = _check(mesh, bare, "bare"), _check(mesh, bounded, "bounded")
+    assert lost["error"] > 0.1, lost
+    assert kept["error"] <= MAX_ERROR * 1.05 and kept["crossings"] == 0, kept
+    assert abs(bounded.error - kept["error"]) < 0.25 * MAX_ERROR, (bounded.error, kept)
+    base = mesh.vertices[:, 1] <= np.percentile(mesh.vertices[:, 1], 10)
+    d = np.sqrt(SurfaceQuery(bounded.mesh.vertices, bounded.mesh.faces).closest(mesh.vertices[base])[1]).max()
+    assert d <= MAX_ERROR * np.linalg.norm(np.ptp(mesh.vertices, axis=0)) * 1.05
