@@ -50,3 +50,37 @@ def test_rigged_loader_reads_the_split():
     for part in ("train", "val", "test"):
         got = find_rigged(RIGS, part, split_file="rigs-v1")
         assert sorted(str(p.relative_to(RIGS).with_suffix("")) for p, _ in got) == sorted(s[part])
+
+
+LOWPOLY_DATA = Path(__file__).parents[2] / "shared" / "data"
+
+
+def test_lowpoly_v1_parts_are_disjoint_and_the_eight_meshes_are_validation():
+    s = load_split("lowpoly-v1")
+    side = {n: part for part, names in s.items() for n in names}
+    assert len(side) == sum(len(v) for v in s.values())
+    assert len(s["test"]) >= 30 and len(s["val"]) >= 30
+    test = s["test"]
+    assert sum(n.startswith("lowpoly/kenney/") for n in test) >= 5
+    assert sum("/quaternius/" in n for n in test) >= 20
+    doc = json.loads((Path(__file__).parents[1] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
+    assert len(doc["eight_mesh_list"]) == 8 and all(side[n] == "val" for n in doc["eight_mesh_list"])
+    assert side["lowpoly/kenney/Graveyard_Kit_0.2/gravestoneCrossLarge"] == "val"
+
+
+@pytest.mark.skipif(not (LOWPOLY_DATA / "lowpoly_extra" / "manifest.csv").is_file(),
+                    reason=f"shared low-poly data not found at {LOWPOLY_DATA}")
+def test_lowpoly_v1_is_what_its_rule_draws():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("draw", Path(__file__).parents[1] / "benchmarks" /
+                                                  "draw_lowpoly_split.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    drawn = mod.draw(LOWPOLY_DATA)
+    doc = json.loads((Path(__file__).parents[1] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
+    assert drawn == doc
+    from pdt.data.splits import split_mesh_paths
+
+    for part in ("train", "val", "test"):
+        assert len(split_mesh_paths(LOWPOLY_DATA, "lowpoly-v1", part)) == len(doc[part])

@@ -39,7 +39,12 @@ def _evaluate(a: argparse.Namespace) -> int:
     report = Path(a.out)
     check_paths(inputs=[a.data, a.checkpoint], files=_report_files(report))
     model = _model(a.checkpoint, "remesh", a)
-    paths = find_meshes(a.data)[: a.limit]
+    if a.split_file:
+        from pdt.data.splits import split_mesh_paths
+
+        paths = split_mesh_paths(a.data, a.split_file, a.split)[: a.limit]
+    else:
+        paths = find_meshes(a.data)[: a.limit]
     if not paths:
         raise PdtError(f"--data {a.data}: no meshes found")
     check_paths(inputs=paths, files=_report_files(report))
@@ -125,6 +130,11 @@ def add_evaluate_parser(sub) -> None:
         "a Table-1-like markdown report with a per-shape CSV beside it."))
     er.add_argument("--data", required=True, help="folder of artist meshes, a list file, or one mesh")
     er.add_argument("--checkpoint", default=None)
+    er.add_argument("--split-file", default=None,
+                    help="a fixed split (a shipped name such as lowpoly-v1, or a JSON file) whose names are paths "
+                         "under --data without suffix")
+    er.add_argument("--split", default="test", choices=["train", "val", "test"],
+                    help="with --split-file: which part (default: test)")
     er.add_argument("--baseline", action="append",
                     choices=["qem", "isotropic", "voxel", "cvt", "artist", "oracle", "refsnap"],
                     help="baselines to run (repeatable; default: qem, isotropic, voxel, artist; cvt needs the cvt "

@@ -125,8 +125,8 @@ class DataConfig:
     split: str = "train"  # meshes: train | val | test part of the fixed-seed split by file
     test_fraction: float = 0.1
     val_fraction: float = 0.0
-    # rigs: a fixed split file instead of the hash split (a shipped name such as rigs-v1, or a JSON
-    # file; pdt.data.splits): data.split names its part, and unlisted characters are left out
+    # rigs and meshes: a fixed split file instead of the hash split (a shipped name such as rigs-v1 or
+    # lowpoly-v1, or a JSON file; pdt.data.splits): data.split names its part, unlisted shapes are left out
     split_file: str = ""
     max_vertices: int = 8192  # meshes: drop meshes with more unique vertices (the paper's filter)
     num_points: int = 512  # N reference points per shape

@@ -114,8 +114,13 @@ def _mesh_shapes(cfg: Config, progress: bool) -> list:
     paths = find_meshes(root)
     if not paths:
         raise PdtError(f"data.path {root}: no meshes found")
-    part = split_by_file(paths, seed=d.seed, test_fraction=d.test_fraction, val_fraction=d.val_fraction,
-                         root=root if root.is_dir() else None)[d.split]
+    if d.split_file:
+        from pdt.data.splits import split_mesh_paths
+
+        part = split_mesh_paths(root, d.split_file, d.split)
+    else:
+        part = split_by_file(paths, seed=d.seed, test_fraction=d.test_fraction, val_fraction=d.val_fraction,
+                             root=root if root.is_dir() else None)[d.split]
     cache = Path(d.cache) if d.cache else Path(tempfile.gettempdir()) / "pdt-cache"
     cache.mkdir(parents=True, exist_ok=True)
     shapes, _ = preprocess(part, cache, workers=max(1, d.workers), max_vertices=d.max_vertices,

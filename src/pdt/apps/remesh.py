@@ -49,6 +49,7 @@ class RemeshResult:
 
 FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
 MAX_ERROR = 0.01  # default two-sided Hausdorff bound of the output, as a fraction of the input's bbox diagonal
+BOUND_MARGIN = 0.9  # the error is estimated on samples, which can miss the worst point by a little: aim below
 CORNER_SHARE = 0.05  # below this share of keypoints at corners, an input counts as smooth (all are kept)
 
 
@@ -146,14 +147,14 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
     locked = snap_to_vertices(keypoints, vertices)
     diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
     q, locked, fid = bounded_qem(vertices, faces, locked, target_faces=target_faces,
-                                 bound=max_error * diagonal if max_error else np.inf)
+                                 bound=BOUND_MARGIN * max_error * diagonal if max_error else np.inf)
     extra = len(q.vertices) - len(q.locked)
     if extra:
         notes.append(f"{extra} unlocked vertices could not be collapsed without a fold-over or a topology change")
     if fid.added:
         notes.append(f"kept {fid.added} more input vertices where the keypoints left the surface uncovered "
                      f"({fid.rounds} rounds), to stay within --max-error {max_error:g} of the diagonal")
-    if fid.error > fid.bound:
+    if fid.error > max_error * diagonal:
         notes.append(f"the output deviates {fid.error / diagonal:.3%} of the diagonal from the input, over the "
                      f"bound of {max_error:.3%}")
     if fid.components_out != fid.components_in:
@@ -176,27 +177,30 @@ class Fidelity:
     intersections: int  # face pairs of the output that cross (beyond the input's own)
 
 
-MAX_ROUNDS = 12
+MAX_ROUNDS = 10
 
 
 def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
                 bound: float = np.inf, samples: int = 20000):
     """Constrained QEM held to a two-sided Hausdorff `bound` (input units): after each decimation the
-    output is measured against the input (`pdt.geometry.fidelity.hausdorff`), and the input vertices
-    nearest to where it strays (input parts the output lost, output surface that cuts through air) or
-    where its faces cross each other are locked too, thinned to one per `bound`-sized region, until
-    the output is within the bound, crosses no more faces than the input, and keeps its pieces; at
-    most MAX_ROUNDS runs (the last locks every straying vertex). Returns (QEMResult, locked indices,
-    Fidelity)."""
+    output is measured against the input (`pdt.geometry.fidelity.hausdorff`), and more input vertices
+    are locked where it strays (input parts the output lost, output surface that cuts through air),
+    where its faces cross each other (more crossing pairs than the input has) or where it lost a
+    piece, until none of that is left. Rounds 1-3 lock the nearest unlocked vertex of each stray
+    point, thinned to one per `bound`-sized region; later rounds every unlocked vertex within 1, 2, 4,
+    ... bounds of a stray point; the last locks every vertex (the output is then the input itself),
+    so the bound always holds in the end. Returns (QEMResult, locked indices, Fidelity)."""
     from pdt.geometry.fidelity import components, hausdorff, self_intersections
     from pdt.geometry.proximity import SurfaceQuery
 
     locked = np.unique(np.asarray(locked, dtype=np.int64))
+    used = np.unique(faces)
     tree = cKDTree(vertices)
     query = SurfaceQuery(vertices, faces) if np.isfinite(bound) else None
     comps_in = components(faces, len(vertices))
     base_crossings = None
     start = len(locked)
+    level = 0  # 0-2: nearest unlocked, thinned; 3..: within 2**(level-3) bounds; MAX_ROUNDS-2: all
     for rounds in range(1, MAX_ROUNDS + 1):
         q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
         comps_out = components(q.faces, len(q.vertices))
@@ -207,26 +211,42 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         if len(crossing) and base_crossings is None:
             base_crossings = len(self_intersections(vertices, faces))
         extra_crossings = max(0, len(crossing) - (base_crossings or 0))
-        ok = dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in
-        if ok or rounds == MAX_ROUNDS:
-            return q, locked, Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out,
-                                       extra_crossings)
+        fid = Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out, extra_crossings)
+        unlocked = np.setdiff1d(used, locked)
+        if (dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in) or rounds == MAX_ROUNDS \
+                or len(unlocked) == 0:
+            return q, locked, fid
         stray = [dev.far_input, dev.far_output]
         if extra_crossings:
             stray.append(q.vertices[q.faces[np.unique(crossing.ravel())]].mean(axis=1))
-        pts = np.concatenate([x for x in stray if len(x)]) if any(len(x) for x in stray) else np.zeros((0, 3))
-        if comps_out < comps_in:  # a lost piece (cannot happen with locked corners; kept as a guard)
-            pts = np.concatenate([pts, vertices[faces[:: max(1, len(faces) // 64)].ravel()]])
-        _, near = tree.query(pts) if len(pts) else (None, np.zeros(0, dtype=np.int64))
-        near = np.asarray(near, dtype=np.int64)
-        if rounds < MAX_ROUNDS - 1:
-            near = _thin(vertices, near, bound)
-        new = np.setdiff1d(near, locked)
-        if len(new) == 0:
-            return q, locked, Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out,
-                                       extra_crossings)
+        if comps_out < comps_in:  # a lost piece (not seen: locked vertices keep pieces; kept as a guard)
+            stray.append(vertices[used])
+        pts = np.concatenate([x for x in stray if len(x)])
+        new = np.zeros(0, dtype=np.int64)
+        while len(new) == 0:
+            if rounds == MAX_ROUNDS - 1 or level >= MAX_ROUNDS - 2:
+                new = unlocked
+            elif level < 3:
+                new = _thin(vertices, _nearest_unlocked(tree, pts, locked), bound)
+            else:
+                near = tree.query_ball_point(pts, bound * 2.0 ** (level - 3))
+                new = np.setdiff1d(np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in near])), locked)
+            new = np.intersect1d(new, unlocked)
+            if len(new) == 0:
+                level += 1
+        level += 1
         locked = np.union1d(locked, new)
     raise AssertionError("unreachable")
+
+
+def _nearest_unlocked(tree: cKDTree, points: np.ndarray, locked: np.ndarray, k: int = 16) -> np.ndarray:
+    """For each point (in the given order), its nearest vertex that is not locked (among its k nearest)."""
+    k = min(k, tree.n)
+    _, idx = tree.query(points, k=k)
+    idx = np.asarray(idx).reshape(len(points), k)
+    free = ~np.isin(idx, locked)
+    has = free.any(axis=1)
+    return idx[has, np.argmax(free[has], axis=1)]
 
 
 def _thin(vertices: np.ndarray, candidates: np.ndarray, radius: float) -> np.ndarray:

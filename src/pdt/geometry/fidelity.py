@@ -1,8 +1,8 @@
 """How far a simplified mesh strays from its input, and what it broke: the measurements behind
 `pdt remesh --max-error`.
 
-`hausdorff` is the two-sided Hausdorff distance, estimated on samples: every vertex of each mesh
-plus area-uniform surface samples, each measured to the other mesh's surface (exact closest points,
+`hausdorff` is the two-sided Hausdorff distance, estimated on samples: every vertex, edge midpoint
+and face centre of each mesh plus area-uniform surface samples, each measured to the other mesh's surface (exact closest points,
 `SurfaceQuery`). `self_intersections` counts pairs of faces that cross each other without sharing
 a vertex (an edge of one passes through the other). `components` counts edge-connected pieces.
 """
@@ -30,9 +30,15 @@ class Deviation:
 
 
 def _samples(vertices, faces, n: int, seed: int) -> np.ndarray:
-    pts = [np.asarray(vertices, dtype=np.float64)]
-    if n > 0 and len(faces):
-        pts.append(sample_surface(vertices, faces, n, np.random.default_rng(seed))[0])
+    """Vertices, edge midpoints and face centres (where a thin part or a face over air shows first),
+    then `n` area-uniform samples."""
+    v = np.asarray(vertices, dtype=np.float64)
+    pts = [v]
+    if len(faces):
+        tri = v[np.asarray(faces, dtype=np.int64)]
+        pts += [tri.mean(axis=1), (tri + tri[:, [1, 2, 0]]).reshape(-1, 3) / 2]
+        if n > 0:
+            pts.append(sample_surface(v, faces, n, np.random.default_rng(seed))[0])
     return np.concatenate(pts)
 
 

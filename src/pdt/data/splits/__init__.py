@@ -77,3 +77,23 @@ def split_names(names: list[str], split: dict[str, list[str]], part: str) -> lis
         raise PdtError(f"split part must be train, val or test; got {part!r}")
     want = set(split[part])
     return [n for n in names if n in want]
+
+
+def split_mesh_paths(root: str | os.PathLike, split_file: str | os.PathLike, part: str) -> list[Path]:
+    """The mesh files of `part` of a mesh split (e.g. 'lowpoly-v1'): each name is a path under `root`
+    without its suffix, found with any mesh suffix. PdtError naming the first that is missing."""
+    from pdt.geometry.io import MESH_SUFFIXES
+
+    if part not in PARTS:
+        raise PdtError(f"split part must be train, val or test; got {part!r}")
+    root = Path(root)
+    if not root.is_dir():
+        raise PdtError(f"{root}: a split file needs the data folder its names are relative to")
+    out = []
+    for n in load_split(split_file)[part]:
+        found = [root / f"{n}{s}" for s in MESH_SUFFIXES if (root / f"{n}{s}").is_file()]
+        if not found:
+            raise PdtError(f"split {split_file}: {n!r} is not under {root} (is --data / data.path the folder the "
+                           "split's names start in?)")
+        out.append(found[0])
+    return out
