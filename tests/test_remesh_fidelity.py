@@ -3,7 +3,7 @@ the output stays within the bound of its input (two-sided Hausdorff), keeps its 
 faces the input did not, even when the keypoints leave whole parts uncovered.
 
 The sweep runs over every shared low-poly mesh, raw and densified, with hostile keypoints: only the
-input vertices of the upper half of the shape (the failure the guarantee exists for: the network
+artist's vertices of the upper half of the shape (the failure the guarantee exists for: the network
 covering one part and QEM collapsing the other into it). Each output is measured again here with
 more samples and another seed than the remesher used."""
 from pathlib import Path
@@ -50,9 +50,10 @@ def _sweep(densified: bool):
     failures, rows = [], []
     for path in MESHES:
         mesh = load_mesh(path)
+        keypoints = _upper_half_keypoints(mesh)  # the artist's vertices of the upper half
         if densified:
             mesh = Mesh(*densify(mesh.vertices, mesh.faces, resolution=DENSIFY_RESOLUTION))
-        res = remesh(mesh, keypoints=_upper_half_keypoints(mesh))
+        res = remesh(mesh, keypoints=keypoints)
         row = _check(mesh, res, path.relative_to(LOWPOLY).as_posix())
         rows.append(row)
         # 5% slack over the bound for the sampling of the independent measurement

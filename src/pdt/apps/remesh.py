@@ -49,7 +49,7 @@ class RemeshResult:
 
 FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
 MAX_ERROR = 0.01  # default two-sided Hausdorff bound of the output, as a fraction of the input's bbox diagonal
-BOUND_MARGIN = 0.9  # the error is estimated on samples, which can miss the worst point by a little: aim below
+BOUND_MARGIN = 0.95  # the error is estimated on samples, which can miss the worst point by a little: aim below
 CORNER_SHARE = 0.05  # below this share of keypoints at corners, an input counts as smooth (all are kept)
 
 
@@ -178,6 +178,8 @@ class Fidelity:
 
 
 MAX_ROUNDS = 10
+HAUSDORFF_SHARE = 0.6  # OpenMesh's Hausdorff module refuses collapses beyond this share of the bound (it
+# watches the removed vertices only; the measurement after it catches the rest)
 
 
 def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
@@ -202,7 +204,10 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     start = len(locked)
     level = 0  # 0-2: nearest unlocked, thinned; 3..: within 2**(level-3) bounds; MAX_ROUNDS-2: all
     for rounds in range(1, MAX_ROUNDS + 1):
-        q = constrained_qem(vertices, faces, locked, target_faces=target_faces)
+        # with a bound, no relaxed retries: they exist to remove every unlocked vertex, which a bound
+        # does not ask for, and their wide normal turns are where crossings come from
+        q = constrained_qem(vertices, faces, locked, target_faces=target_faces,
+                            **({"tolerance": HAUSDORFF_SHARE * bound, "relax": ()} if np.isfinite(bound) else {}))
         comps_out = components(q.faces, len(q.vertices))
         if query is None:
             return q, locked, Fidelity(np.nan, bound, 0, rounds, comps_in, comps_out, 0)

@@ -37,15 +37,33 @@ def _samples(vertices, faces, n: int, seed: int) -> np.ndarray:
     if len(faces):
         tri = v[np.asarray(faces, dtype=np.int64)]
         pts += [tri.mean(axis=1), (tri + tri[:, [1, 2, 0]]).reshape(-1, 3) / 2]
+        if len(faces) <= 50000:  # a low-poly mesh: a few more points inside each face, where air shows
+            w = np.array([[4, 1, 1], [1, 4, 1], [1, 1, 4], [2, 2, 1], [2, 1, 2], [1, 2, 2]]) / 6.0
+            pts.append(np.einsum("kj,fjd->fkd", w, tri).reshape(-1, 3))
         if n > 0:
             pts.append(sample_surface(v, faces, n, np.random.default_rng(seed))[0])
     return np.concatenate(pts)
+
+
+def _proper(vertices, faces) -> np.ndarray:
+    """The faces with an area: a zero-area (needle or repeated-vertex) face adds no surface, and its
+    closest points are ill-defined."""
+    from pdt.geometry.sampling import face_areas_normals
+
+    f = np.asarray(faces, dtype=np.int64)
+    if len(f) == 0:
+        return f
+    area = face_areas_normals(vertices, f)[0]
+    scale = float(np.ptp(np.asarray(vertices, dtype=np.float64), axis=0).max()) or 1.0
+    keep = area > 1e-12 * scale * scale
+    return f[keep] if keep.any() else f
 
 
 def hausdorff(in_vertices, in_faces, out_vertices, out_faces, bound: float = np.inf, samples: int = 20000,
               seed: int = 0, in_query: SurfaceQuery | None = None) -> Deviation:
     """Two-sided Hausdorff distance between the input and output meshes (see the module docstring),
     with the input points (vertices first, then samples) and output points farther than `bound`."""
+    in_faces, out_faces = _proper(in_vertices, in_faces), _proper(out_vertices, out_faces)
     a = _samples(in_vertices, in_faces, samples, seed)
     b = _samples(out_vertices, out_faces, samples, seed + 1)
     da = np.sqrt(SurfaceQuery(out_vertices, out_faces).closest(a)[1])

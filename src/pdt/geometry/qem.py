@@ -49,8 +49,10 @@ def _check(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndar
     return v, f
 
 
-def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, deviation):
-    """One decimation on a fresh OpenMesh mesh (a second decimater on the same mesh crashes OpenMesh)."""
+def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, deviation, tolerance=None):
+    """One decimation on a fresh OpenMesh mesh (a second decimater on the same mesh crashes OpenMesh).
+    tolerance: refuse collapses that leave a removed vertex farther than this from the surface
+    (OpenMesh's Hausdorff module)."""
     mesh = om.TriMesh(vertices, faces)
     mesh.set_vertex_property_array("src", np.arange(mesh.n_vertices(), dtype=np.float64))
     mesh.request_face_normals()
@@ -64,6 +66,10 @@ def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, de
     hn = om.TriMeshModNormalFlippingHandle()
     dec.add(hn)
     dec.module(hn).set_max_normal_deviation(float(deviation))
+    if tolerance is not None and np.isfinite(tolerance):
+        hh = om.TriMeshModHausdorffHandle()
+        dec.add(hh)
+        dec.module(hh).set_tolerance(float(tolerance))
     dec.initialize()
     if target_faces is not None:
         dec.decimate_to_faces(0, int(target_faces))
@@ -79,7 +85,8 @@ def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, de
 def split_non_manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Give every edge-manifold patch its own copies of its vertices.
 
-    Faces are connected across edges that exactly two faces share; each connected patch gets its
+    Faces are connected across edges that exactly two faces share, in opposite directions (consistently
+    oriented); each connected patch gets its
     own copy of the vertices it uses, so that OpenMesh (which refuses faces that would make an edge
     or vertex non-manifold) accepts every face. Returns (vertices (V2, 3), faces (F, 3), copy_of (V2,)),
     copy_of[i] being the input vertex that copy i duplicates.
@@ -88,13 +95,19 @@ def split_non_manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     from scipy.sparse.csgraph import connected_components
 
     nf = len(faces)
-    e = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    e = np.sort(directed, axis=1)
+    forward = directed[:, 0] < directed[:, 1]
     face_of = np.repeat(np.arange(nf), 3)
     _, inv, counts = np.unique(e, axis=0, return_inverse=True, return_counts=True)
     inv = inv.reshape(-1)
     two = counts[inv] == 2
     order = np.argsort(inv[two], kind="stable")
     pairs = face_of[two][order].reshape(-1, 2)
+    # join only across an edge that the two faces use in opposite directions (consistent orientation):
+    # OpenMesh refuses a face whose halfedge is taken already
+    opposite = forward[two][order].reshape(-1, 2)
+    pairs = pairs[opposite[:, 0] != opposite[:, 1]]
     adj = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(nf, nf))
     _, patch = connected_components(adj, directed=False)
     keys = patch[:, None].astype(np.int64) * (faces.max() + 1) + faces  # (patch, vertex) pairs
@@ -103,14 +116,14 @@ def split_non_manifold(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndar
     return vertices[copy_of], new_faces.reshape(-1, 3).astype(faces.dtype), copy_of
 
 
-def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal_deviations):
+def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal_deviations, tolerance=None):
     om = _openmesh()
     v, f, src = split_non_manifold(vertices, faces)
     is_locked = np.isin(src, np.asarray(locked_idx, dtype=np.int64))
     target_vertices = target_vertices + int(is_locked.sum()) - len(np.unique(src[is_locked]))  # locked copies
     for deviation in normal_deviations:
         v, f, keep = _one_pass(om, v, f.astype(np.int32), np.flatnonzero(is_locked), target_vertices,
-                               target_faces, deviation)
+                               target_faces, deviation, tolerance)
         src, is_locked = src[keep], is_locked[keep]
         done = len(f) <= target_faces if target_faces is not None else len(v) <= target_vertices
         if done:
@@ -121,9 +134,11 @@ def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal
 
 
 def constrained_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
-                    max_normal_deviation: float = 60.0, relax: tuple[float, ...] = (90.0, 150.0)) -> QEMResult:
+                    max_normal_deviation: float = 60.0, relax: tuple[float, ...] = (90.0, 150.0),
+                    tolerance: float | None = None) -> QEMResult:
     """Decimate keeping the `locked` (K,) input vertex indices; stop when only locked vertices are left
-    (or at `target_faces`). vertices (V, 3), faces (F, 3)."""
+    (or at `target_faces`, or when every remaining collapse would leave a removed vertex farther than
+    `tolerance` from the surface). vertices (V, 3), faces (F, 3)."""
     v, f = _check(vertices, faces)
     locked = np.unique(np.asarray(locked, dtype=np.int64))
     if len(locked) and (locked.min() < 0 or locked.max() >= len(v)):
@@ -131,7 +146,7 @@ def constrained_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray,
     used = np.zeros(len(v), dtype=bool)
     used[f.ravel()] = True
     target_v = int(np.count_nonzero(used[locked])) if len(locked) else 3
-    out_v, out_f, src = _decimate(v, f, locked, target_v, target_faces, (max_normal_deviation, *relax))
+    out_v, out_f, src = _decimate(v, f, locked, target_v, target_faces, (max_normal_deviation, *relax), tolerance)
     where = {int(s): k for k, s in enumerate(src)}
     missing = [int(i) for i in locked if used[i] and int(i) not in where]
     if missing:  # cannot happen with OpenMesh's locks; a loud failure if it ever does
