@@ -49,7 +49,7 @@ class RemeshResult:
 
 FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
 MAX_ERROR = 0.01  # default two-sided Hausdorff bound of the output, as a fraction of the input's bbox diagonal
-BOUND_MARGIN = 0.95  # the error is estimated on samples, which can miss the worst point by a little: aim below
+BOUND_MARGIN = 0.85  # the error is estimated on samples, which can miss the worst point by a little: aim below
 CORNER_SHARE = 0.05  # below this share of keypoints at corners, an input counts as smooth (all are kept)
 
 

@@ -38,7 +38,8 @@ def _samples(vertices, faces, n: int, seed: int) -> np.ndarray:
         tri = v[np.asarray(faces, dtype=np.int64)]
         pts += [tri.mean(axis=1), (tri + tri[:, [1, 2, 0]]).reshape(-1, 3) / 2]
         if len(faces) <= 50000:  # a low-poly mesh: a few more points inside each face, where air shows
-            w = np.array([[4, 1, 1], [1, 4, 1], [1, 1, 4], [2, 2, 1], [2, 1, 2], [1, 2, 2]]) / 6.0
+            w = np.array([[4, 1, 1], [1, 4, 1], [1, 1, 4], [2, 2, 1], [2, 1, 2], [1, 2, 2]], dtype=np.float64)
+            w /= w.sum(axis=1, keepdims=True)
             pts.append(np.einsum("kj,fjd->fkd", w, tri).reshape(-1, 3))
         if n > 0:
             pts.append(sample_surface(v, faces, n, np.random.default_rng(seed))[0])

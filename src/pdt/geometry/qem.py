@@ -120,17 +120,41 @@ def _decimate(vertices, faces, locked_idx, target_vertices, target_faces, normal
     om = _openmesh()
     v, f, src = split_non_manifold(vertices, faces)
     is_locked = np.isin(src, np.asarray(locked_idx, dtype=np.int64))
+    # faces OpenMesh still refuses (a patch that touches itself at a vertex) are kept as they are, with
+    # their vertices locked, and put back after the decimation: dropping them would lose their part
+    refused = _refused_faces(om, v, f)
+    kept_aside = f[refused]
+    kept_aside = kept_aside[(kept_aside[:, 0] != kept_aside[:, 1]) & (kept_aside[:, 1] != kept_aside[:, 2])
+                            & (kept_aside[:, 0] != kept_aside[:, 2])]
+    is_locked[np.unique(kept_aside)] = True
+    f = f[~refused]
     target_vertices = target_vertices + int(is_locked.sum()) - len(np.unique(src[is_locked]))  # locked copies
+    orig = np.arange(len(v))
     for deviation in normal_deviations:
         v, f, keep = _one_pass(om, v, f.astype(np.int32), np.flatnonzero(is_locked), target_vertices,
                                target_faces, deviation, tolerance)
-        src, is_locked = src[keep], is_locked[keep]
+        src, is_locked, orig = src[keep], is_locked[keep], orig[keep]
         done = len(f) <= target_faces if target_faces is not None else len(v) <= target_vertices
         if done:
             break
+    if len(kept_aside):
+        where = np.full(int(orig.max(initial=-1)) + 1 if len(orig) else 0, -1, dtype=np.int64)
+        where[orig] = np.arange(len(orig))
+        back = np.where(kept_aside < len(where), where[np.minimum(kept_aside, len(where) - 1)], -1)
+        f = np.concatenate([f.reshape(-1, 3), back[(back >= 0).all(axis=1)]]).astype(np.int64)
     # weld the patch copies back together: one output vertex per surviving input vertex
     src_unique, first, remap = np.unique(src, return_index=True, return_inverse=True)
     return v[first], remap.reshape(-1)[f], src_unique
+
+
+def _refused_faces(om, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) bool: the faces OpenMesh does not add (it prints a complaint for each)."""
+    mesh = om.TriMesh(vertices, faces.astype(np.int32))
+    if mesh.n_faces() == len(faces):
+        return np.zeros(len(faces), dtype=bool)
+    got = np.sort(np.asarray(mesh.face_vertex_indices(), dtype=np.int64).reshape(-1, 3), axis=1)
+    key = lambda a: a[:, 0] * (len(vertices) + 1) ** 2 + a[:, 1] * (len(vertices) + 1) + a[:, 2]  # noqa: E731
+    return ~np.isin(key(np.sort(faces.astype(np.int64), axis=1)), key(got))
 
 
 def constrained_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
