@@ -73,7 +73,7 @@ def test_cli_remesh_with_trained_model(trained_tiny, artist_and_dense, tmp_path)
 
 def test_remesh_from_artist_keypoints_recovers_the_artist_mesh(artist_and_dense):
     artist, dense, _ = artist_and_dense
-    res = remesh(dense, keypoints=np.asarray(artist.vertices))
+    res = remesh(dense, keypoints=np.asarray(artist.vertices), max_error=0)  # the keypoints alone
     assert len(res.locked) == len(artist.vertices)
     assert len(res.mesh.vertices) <= len(artist.vertices) + max(1, len(artist.vertices) // 50)
     assert _subset(np.asarray(artist.vertices), res.mesh.vertices, 1e-6 * artist.scale)
@@ -89,7 +89,7 @@ def test_triangle_soup_and_seams_are_welded_before_qem(artist_and_dense, tmp_pat
     trimesh.Trimesh(dense.vertices, dense.faces, process=False).export(path)
     soup = load_mesh(path)
     assert len(soup.vertices) == 3 * len(soup.faces)  # stored as a soup, not merged on load
-    res = remesh(soup, keypoints=np.asarray(artist.vertices))
+    res = remesh(soup, keypoints=np.asarray(artist.vertices), max_error=0)
     assert any("welded" in n for n in res.notes)
     out = trimesh.Trimesh(res.mesh.vertices, res.mesh.faces, process=False)
     assert out.is_watertight and len(res.mesh.vertices) <= len(artist.vertices) + max(1, len(artist.vertices) // 50)
@@ -211,14 +211,15 @@ def test_builtin_checkpoint_remeshes_a_held_out_mesh(tmp_path):
     dense = Mesh(*densify(shape.vertices, shape.faces, resolution=64))
     path = tmp_path / "dense.obj"
     save_mesh(path, dense)
-    r = pdt("remesh", path, "-o", tmp_path / "low.obj")  # no --checkpoint
+    r = pdt("remesh", path, "-o", tmp_path / "low.obj", "--max-error", "0")  # no --checkpoint; keypoints alone
     assert r.returncode == 0, r.stderr
     assert "built-in" in r.stderr
     low = load_mesh(tmp_path / "low.obj", require_faces=True)
     assert _subset(low.vertices, dense.vertices, 1e-6)
     got = keypoint_recovery(low.vertices, shape.targets, 0.02)
     rng = np.random.default_rng(0)
-    chance = remesh(dense, keypoints=dense.vertices[rng.choice(len(dense.vertices), len(low.vertices), replace=False)])
+    chance = remesh(dense, keypoints=dense.vertices[rng.choice(len(dense.vertices), len(low.vertices), replace=False)],
+                    max_error=0)
     base = keypoint_recovery(chance.mesh.vertices, shape.targets, 0.02)
     print(f"benchCushion: {len(low.vertices)} vertices, {got} against random keypoints {base}")
     assert got["recall"] >= 0.5 and got["recall"] > 2 * base["recall"], (got, base)

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from pdt.apps.remesh import MAX_ERROR, remesh
+from pdt.errors import PdtError
 from pdt.geometry.densify import densify
 from pdt.geometry.fidelity import components, hausdorff, self_intersections
 from pdt.geometry.io import Mesh, load_mesh
@@ -52,7 +53,10 @@ def _sweep(densified: bool):
         mesh = load_mesh(path)
         keypoints = _upper_half_keypoints(mesh)  # the artist's vertices of the upper half
         if densified:
-            mesh = Mesh(*densify(mesh.vertices, mesh.faces, resolution=DENSIFY_RESOLUTION))
+            try:
+                mesh = Mesh(*densify(mesh.vertices, mesh.faces, resolution=DENSIFY_RESOLUTION))
+            except PdtError:  # an open sheet: thickened, as the evaluation does
+                mesh = Mesh(*densify(mesh.vertices, mesh.faces, resolution=DENSIFY_RESOLUTION, shell=1))
         res = remesh(mesh, keypoints=keypoints)
         row = _check(mesh, res, path.relative_to(LOWPOLY).as_posix())
         rows.append(row)

@@ -190,8 +190,8 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     where its faces cross each other (more crossing pairs than the input has) or where it lost a
     piece, until none of that is left. Rounds 1-3 lock the nearest unlocked vertex of each stray
     point, thinned to one per `bound`-sized region; later rounds every unlocked vertex within 1, 2, 4,
-    ... bounds of a stray point; the last locks every vertex (the output is then the input itself),
-    so the bound always holds in the end. Returns (QEMResult, locked indices, Fidelity)."""
+    ... bounds of a stray point; the last locks every vertex; and if QEM still strays (it can on broken
+    inputs), the output is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
     from pdt.geometry.fidelity import components, hausdorff, self_intersections
     from pdt.geometry.proximity import SurfaceQuery
 
@@ -218,9 +218,16 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         extra_crossings = max(0, len(crossing) - (base_crossings or 0))
         fid = Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out, extra_crossings)
         unlocked = np.setdiff1d(used, locked)
-        if (dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in) or rounds == MAX_ROUNDS \
-                or len(unlocked) == 0:
+        if dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in:
             return q, locked, fid
+        if rounds == MAX_ROUNDS or len(unlocked) == 0:  # no simplification held the bound: the input itself
+            from pdt.geometry.qem import QEMResult
+
+            keep = np.unique(faces)
+            index = np.full(len(vertices), -1, dtype=np.int64)
+            index[keep] = np.arange(len(keep))
+            q = QEMResult(vertices[keep], index[faces], keep, index[locked[index[locked] >= 0]])
+            return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps_in, comps_in, 0)
         stray = [dev.far_input, dev.far_output]
         if extra_crossings:
             stray.append(q.vertices[q.faces[np.unique(crossing.ravel())]].mean(axis=1))
