@@ -6,6 +6,7 @@ The sweep runs over every shared low-poly mesh, raw and densified, with hostile 
 artist's vertices of the upper half of the shape (the failure the guarantee exists for: the network
 covering one part and QEM collapsing the other into it). Each output is measured again here with
 more samples and another seed than the remesher used."""
+import os
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,7 @@ from pdt.geometry.weld import weld
 
 LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
 MESHES = sorted(p for p in LOWPOLY.rglob("*.glb")) if LOWPOLY.is_dir() else []
+DENSIFIED_EVERY = 4  # the suite's share of the densified sweep
 DENSIFY_RESOLUTION = 64  # the sweep's densified inputs (the evaluation's are 128; 64 keeps the suite short)
 
 
@@ -46,10 +48,10 @@ def _check(mesh: Mesh, res, name: str) -> dict:
                 crossings=crossings_out - crossings_in)
 
 
-def _sweep(densified: bool):
+def _sweep(densified: bool, every: int = 1):
     _need_data()
     failures, rows = [], []
-    for path in MESHES:
+    for path in MESHES[::every]:
         mesh = load_mesh(path)
         keypoints = _upper_half_keypoints(mesh)  # the artist's vertices of the upper half
         if densified:
@@ -72,9 +74,11 @@ def test_guarantee_on_every_raw_lowpoly_mesh():
     assert len(rows) == len(MESHES) >= 200
 
 
-def test_guarantee_on_every_densified_lowpoly_mesh():
-    rows = _sweep(densified=True)
-    assert len(rows) == len(MESHES)
+def test_guarantee_on_densified_lowpoly_meshes():
+    """Every DENSIFIED_EVERY-th mesh (every one with PDT_FULL_SWEEP=1: about 12 minutes on 2 cores)."""
+    every = 1 if os.environ.get("PDT_FULL_SWEEP") == "1" else DENSIFIED_EVERY
+    rows = _sweep(densified=True, every=every)
+    assert len(rows) == len(MESHES[::every])
 
 
 def test_without_the_bound_the_same_keypoints_lose_parts():
