@@ -208,7 +208,7 @@ def test_cli_feature_snap(cube, tmp_path):
     low = load_mesh(tmp_path / "low.obj", require_faces=True)
     assert len(low.vertices) == 8 and np.abs(np.abs(low.vertices) - 0.5).max() < 1e-9
     r = run("-o", str(tmp_path / "bad.obj"), "--feature-snap", "-1")
-    assert r.returncode != 0 and "feature_snap" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode != 0 and "feature-snap" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "bad.obj").exists()
 
 

@@ -110,7 +110,7 @@ def test_cli_point_cloud_and_bad_output(trained_tiny, tmp_path):
     r = pdt("remesh", cloud, "--checkpoint", ckpt, "-o", tmp_path / "o.obj", "--points", "256", "--steps", "20",
             "--quiet")
     assert r.returncode == 1 and "remeshing needs faces" in r.stderr and "Traceback" not in r.stderr
-    assert (tmp_path / "o.keypoints.ply").exists() and not (tmp_path / "o.obj").exists()
+    assert not (tmp_path / "o.keypoints.ply").exists() and not (tmp_path / "o.obj").exists()  # refused up front
     r = pdt("remesh", cloud, "-o", tmp_path / "o.txt")
     assert r.returncode == 1 and ".obj, .ply or .glb" in r.stderr
     with pytest.raises(PdtError, match="needs a checkpoint"):  # the API has no default model
@@ -169,7 +169,7 @@ def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
     report = tmp_path / "oracle.md"
     r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--baseline", "oracle",
             "--baseline", "qem", "--baseline", "refsnap", "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015",
-            "-o", report, "--quiet")
+            "--max-error", "0", "-o", report, "--quiet")
     assert r.returncode == 0, r.stderr
     text = report.read_text()
     assert "| oracle |" in text and "perfect denoiser" in text and "at least 3 points" in text
@@ -178,7 +178,7 @@ def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
     every = tmp_path / "every.md"
     r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--baseline", "refsnap",
             "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015", "--all-keypoints",
-            "-o", every, "--quiet")
+            "--max-error", "0", "-o", every, "--quiet")
     assert r.returncode == 0, r.stderr
     assert "every keypoint is kept" in every.read_text()
     filtered = {r["shape"]: int(r["V"]) for r in rows if r["method"] == "refsnap"}

@@ -15,9 +15,8 @@ import pytest
 from pdt.apps.remesh import MAX_ERROR, remesh
 from pdt.errors import PdtError
 from pdt.geometry.densify import densify
-from pdt.geometry.fidelity import components, hausdorff, self_intersections
+from pdt.geometry.fidelity import _distances, components, hausdorff, self_intersections
 from pdt.geometry.io import Mesh, load_mesh
-from pdt.geometry.proximity import SurfaceQuery
 from pdt.geometry.weld import weld
 
 LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
@@ -111,7 +110,7 @@ def test_gravestone_keeps_its_base_with_the_shipped_model(tmp_path):
     assert kept["error"] <= MAX_ERROR * 1.1 and kept["crossings"] == 0, kept
     assert abs(bounded.error - kept["error"]) < 0.25 * MAX_ERROR, (bounded.error, kept)
     base = mesh.vertices[:, 1] <= np.percentile(mesh.vertices[:, 1], 10)
-    d = np.sqrt(SurfaceQuery(bounded.mesh.vertices, bounded.mesh.faces).closest(mesh.vertices[base])[1]).max()
+    d = _distances(mesh.vertices[base], bounded.mesh.vertices, bounded.mesh.faces).max()
     assert d <= MAX_ERROR * np.linalg.norm(np.ptp(mesh.vertices, axis=0)) * 1.1
 
 

@@ -148,8 +148,8 @@ def test_cli_rig_bad_input(tmp_path, bad, capsys, trained_joints):
     err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("note: ")]
     assert len(err) == 1 and err[0].startswith("pdt: error:"), err
     assert not out.exists()
-    if bad == "point-cloud":  # the joints are still predicted and written
-        assert (tmp_path / "o.joints.ply").is_file()
+    if bad == "point-cloud":  # refused before any work: nothing is written
+        assert not (tmp_path / "o.joints.ply").exists()
 
 
 # --- real rigs -----------------------------------------------------------------------------------

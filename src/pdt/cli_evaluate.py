@@ -51,7 +51,7 @@ def _evaluate(a: argparse.Namespace) -> int:
     methods = (["pdt"] if a.checkpoint else []) + list(a.baseline or ["qem", "isotropic", "voxel", "artist"])
     o = EvalOptions(resolution=a.resolution, num_points=a.points, steps=a.steps, seed=a.seed,
                     threshold=a.threshold, min_cluster=a.min_cluster, feature_snap=a.feature_snap,
-                    corners=not a.all_keypoints)
+                    corners=not a.all_keypoints, max_error=a.max_error)
     with OutputSet() as tx:
         tx.mkdir(report.parent)
         means = evaluate(paths, methods, model, o, report, root=Path(a.data) if Path(a.data).is_dir() else None,
@@ -151,6 +151,9 @@ def add_evaluate_parser(sub) -> None:
                     help="minimum cluster size of pdt and oracle (default: the checkpoint's, else 1)")
     er.add_argument("--feature-snap", type=NON_NEGATIVE, default=None, metavar="R",
                     help="pdt's feature snapping radius in the unit box (default 0.08; 0: off; see pdt remesh)")
+    er.add_argument("--max-error", type=real(0.0, 1.0), default=0.01, metavar="E",
+                    help="pdt, oracle and refsnap: the fidelity bound of pdt remesh (default 0.01; 0: the keypoints "
+                         "alone, as before the bound)")
     er.add_argument("--all-keypoints", action="store_true",
                     help="pdt and refsnap keep every keypoint, not only those at corners (see pdt remesh)")
     er.add_argument("--seed", type=SEED, default=0)

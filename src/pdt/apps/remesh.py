@@ -193,12 +193,11 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     ... bounds of a stray point; the last locks every vertex; and if QEM still strays (it can on broken
     inputs), the output is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
     from pdt.geometry.fidelity import components, hausdorff, self_intersections
-    from pdt.geometry.proximity import SurfaceQuery
 
     locked = np.unique(np.asarray(locked, dtype=np.int64))
     used = np.unique(faces)
     tree = cKDTree(vertices)
-    query = SurfaceQuery(vertices, faces) if np.isfinite(bound) else None
+    query = np.isfinite(bound)
     comps_in = components(faces, len(vertices))
     base_crossings = None
     start = len(locked)
@@ -209,9 +208,9 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         q = constrained_qem(vertices, faces, locked, target_faces=target_faces,
                             **({"tolerance": HAUSDORFF_SHARE * bound, "relax": ()} if np.isfinite(bound) else {}))
         comps_out = components(q.faces, len(q.vertices))
-        if query is None:
+        if not query:
             return q, locked, Fidelity(np.nan, bound, 0, rounds, comps_in, comps_out, 0)
-        dev = hausdorff(vertices, faces, q.vertices, q.faces, bound, samples=samples, in_query=query)
+        dev = hausdorff(vertices, faces, q.vertices, q.faces, bound, samples=samples)
         crossing = self_intersections(q.vertices, q.faces)
         if len(crossing) and base_crossings is None:
             base_crossings = len(self_intersections(vertices, faces))

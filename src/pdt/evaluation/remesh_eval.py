@@ -42,6 +42,7 @@ METRICS = ("CD", "MMD", "COV", "1-NNA", "V", "F", "artist_recall", "artist_preci
 @dataclass
 class EvalOptions:
     resolution: int = 128  # densify grid of the inputs
+    max_error: float = 0.01  # pdt, oracle and refsnap: pdt remesh's fidelity bound (0: the keypoints alone)
     voxel_resolution: int = 40  # the voxel baseline's grid
     samples: int = 8192  # surface samples for CD / MMD / COV / 1-NNA
     tolerance: float = 0.02  # artist-vertex recovery tolerance (unit box)
@@ -161,12 +162,13 @@ def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptio
     if "pdt" in methods:
         outputs["pdt"] = remesh(dense, model=model, num_points=o.num_points, steps=o.steps, threshold=threshold,
                                 min_cluster=min_cluster, seed=o.seed, feature_snap=o.feature_snap,
-                                corners=o.corners).mesh
+                                corners=o.corners, max_error=o.max_error).mesh
     if "oracle" in methods:
         kp = oracle_keypoints(dense, artist.vertices, threshold, min_cluster, o.num_points, o.seed)
-        outputs["oracle"] = remesh(dense, keypoints=kp).mesh
+        outputs["oracle"] = remesh(dense, keypoints=kp, max_error=o.max_error).mesh
     if "refsnap" in methods:
-        outputs["refsnap"] = remesh(dense, keypoints=refsnap_keypoints(dense, threshold, min_cluster, o)).mesh
+        outputs["refsnap"] = remesh(dense, keypoints=refsnap_keypoints(dense, threshold, min_cluster, o),
+                                    max_error=o.max_error).mesh
     target = len(next((outputs[m] for m in ("pdt", "oracle") if m in outputs), artist).faces)
     if "qem" in methods:
         r = qem(dense.vertices, dense.faces, target_faces=target)

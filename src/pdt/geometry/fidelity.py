@@ -3,7 +3,7 @@
 
 `hausdorff` is the two-sided Hausdorff distance, estimated on samples: every vertex, edge midpoint
 and face centre of each mesh plus area-uniform surface samples, each measured to the other mesh's surface (exact closest points,
-`SurfaceQuery`). `self_intersections` counts pairs of faces that cross each other without sharing
+libigl). `self_intersections` counts pairs of faces that cross each other without sharing
 a vertex (an edge of one passes through the other). `components` counts edge-connected pieces.
 """
 from __future__ import annotations
@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdt.geometry.proximity import SurfaceQuery
 from pdt.geometry.sampling import sample_surface
 
 
@@ -36,7 +35,9 @@ def _samples(vertices, faces, n: int, seed: int) -> np.ndarray:
     pts = [v]
     if len(faces):
         tri = v[np.asarray(faces, dtype=np.int64)]
-        pts += [tri.mean(axis=1), (tri + tri[:, [1, 2, 0]]).reshape(-1, 3) / 2]
+        pts.append(tri.mean(axis=1))
+        if len(faces) <= 50000:  # edge midpoints too (a dense mesh's samples are dense already)
+            pts.append((tri + tri[:, [1, 2, 0]]).reshape(-1, 3) / 2)
         if len(faces) <= 50000:  # a low-poly mesh: a few more points inside each face, where air shows
             w = np.array([[4, 1, 1], [1, 4, 1], [1, 1, 4], [2, 2, 1], [2, 1, 2], [1, 2, 2]], dtype=np.float64)
             w /= w.sum(axis=1, keepdims=True)
@@ -44,6 +45,18 @@ def _samples(vertices, faces, n: int, seed: int) -> np.ndarray:
         if n > 0:
             pts.append(sample_surface(v, faces, n, np.random.default_rng(seed))[0])
     return np.concatenate(pts)
+
+
+def _distances(points: np.ndarray, vertices, faces) -> np.ndarray:
+    """Exact distances from points to a triangle mesh in float64 (libigl's AABB tree). Not fcpw, which
+    SGA uses for speed: its float32 BVH has returned faces far from the closest one beside slivers
+    (0.4 units on a 26-unit mesh, measured against brute force)."""
+    import igl
+
+    d2 = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
+                                         np.ascontiguousarray(vertices, dtype=np.float64),
+                                         np.ascontiguousarray(faces, dtype=np.int64))[0]
+    return np.sqrt(np.maximum(np.asarray(d2, dtype=np.float64).reshape(-1), 0.0))
 
 
 def _proper(vertices, faces) -> np.ndarray:
@@ -61,15 +74,14 @@ def _proper(vertices, faces) -> np.ndarray:
 
 
 def hausdorff(in_vertices, in_faces, out_vertices, out_faces, bound: float = np.inf, samples: int = 20000,
-              seed: int = 0, in_query: SurfaceQuery | None = None) -> Deviation:
+              seed: int = 0) -> Deviation:
     """Two-sided Hausdorff distance between the input and output meshes (see the module docstring),
     with the input points (vertices first, then samples) and output points farther than `bound`."""
     in_faces, out_faces = _proper(in_vertices, in_faces), _proper(out_vertices, out_faces)
     a = _samples(in_vertices, in_faces, samples, seed)
     b = _samples(out_vertices, out_faces, samples, seed + 1)
-    da = np.sqrt(SurfaceQuery(out_vertices, out_faces).closest(a)[1])
-    q = in_query if in_query is not None else SurfaceQuery(in_vertices, in_faces)
-    db = np.sqrt(q.closest(b)[1])
+    da = _distances(a, out_vertices, out_faces)
+    db = _distances(b, in_vertices, in_faces)
     fa = np.flatnonzero(da > bound)
     fa = fa[np.argsort(-da[fa], kind="stable")]
     fb = np.flatnonzero(db > bound)
