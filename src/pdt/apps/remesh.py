@@ -197,7 +197,7 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     locked = np.unique(np.asarray(locked, dtype=np.int64))
     used = np.unique(faces)
     tree = cKDTree(vertices)
-    query = np.isfinite(bound)
+    bounded = bool(np.isfinite(bound))
     comps_in = components(faces, len(vertices))
     base_crossings = None
     start = len(locked)
@@ -206,9 +206,9 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         # with a bound, no relaxed retries: they exist to remove every unlocked vertex, which a bound
         # does not ask for, and their wide normal turns are where crossings come from
         q = constrained_qem(vertices, faces, locked, target_faces=target_faces,
-                            **({"tolerance": HAUSDORFF_SHARE * bound, "relax": ()} if np.isfinite(bound) else {}))
+                            **({"tolerance": HAUSDORFF_SHARE * bound, "relax": ()} if bounded else {}))
         comps_out = components(q.faces, len(q.vertices))
-        if not query:
+        if not bounded:
             return q, locked, Fidelity(np.nan, bound, 0, rounds, comps_in, comps_out, 0)
         dev = hausdorff(vertices, faces, q.vertices, q.faces, bound, samples=samples)
         crossing = self_intersections(q.vertices, q.faces)
