@@ -6,6 +6,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial.distance import pdist
 
 from pdt.data.characters import (
+    FEW_JOINT_KINDS,
     JOINT_COUNT_RANGES,
     KINDS,
     character_shapes,
@@ -19,10 +20,11 @@ from pdt.geometry.proximity import SurfaceQuery
 
 @pytest.fixture(scope="module")
 def batch():
-    """A mixed batch (random kinds) plus two of every kind."""
+    """A mixed batch (random kinds) plus two of every kind and three of each few-joint kind."""
     mixed = characters(10, seed=11)
     per_kind = [c for kind in KINDS for c in characters(2, seed=5, kinds=[kind])]
-    return mixed + per_kind
+    few = [c for kind in FEW_JOINT_KINDS for c in characters(3, seed=5, kinds=[kind])]
+    return mixed + per_kind + few
 
 
 def _kind(shape):
@@ -57,6 +59,17 @@ def test_every_kind_generates():
         assert all(_kind(s) == kind for s in shapes)
 
 
+def test_few_joint_kinds_only_on_request():
+    """The default mix never draws the few-joint kinds (seeded sets stay as they were); asked for,
+    they give the small rigs the main kinds never do."""
+    assert not set(FEW_JOINT_KINDS) & set(KINDS)
+    assert all(_kind(s) in KINDS for s in character_shapes(12, seed=4))
+    few = characters(12, seed=4, kinds=FEW_JOINT_KINDS)
+    counts = [len(rig.names) for _, rig in few]
+    assert {_kind(s) for s, _ in few} == set(FEW_JOINT_KINDS)
+    assert max(counts) <= 17 and np.median(counts) < min(JOINT_COUNT_RANGES[k][0] for k in KINDS)
+
+
 def test_joints_strictly_inside(batch):
     for shape, rig in batch:
         q = SurfaceQuery(shape.vertices, shape.faces)
@@ -88,7 +101,8 @@ def test_unit_box_frame(batch):
         lo, hi = shape.vertices.min(axis=0), shape.vertices.max(axis=0)
         np.testing.assert_allclose((lo + hi) / 2, 0.0, atol=1e-12)
         assert np.isclose((hi - lo).max(), 1.0)
-        assert rig.joints[:, 1].min() - lo[1] < 0.1, shape.name  # feet (or belly) near the bottom
+        if _kind(shape) not in FEW_JOINT_KINDS:  # fish float, slimes rest on a round body
+            assert rig.joints[:, 1].min() - lo[1] < 0.1, shape.name  # feet (or belly) near the bottom
 
 
 def test_rig_valid(batch):
@@ -103,7 +117,7 @@ def test_rig_valid(batch):
         assert pdist(rig.joints).min() > 0.0025, shape.name
         left = {n[2:] for n in rig.names if n.startswith("l_")}
         right = {n[2:] for n in rig.names if n.startswith("r_")}
-        assert left == right and (left or kind == "serpent"), shape.name
+        assert left == right and (left or kind in ("serpent", "swimmer", "blob")), shape.name
 
 
 def test_variety(batch):

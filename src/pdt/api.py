@@ -20,6 +20,7 @@ from pdt.geometry.io import Mesh, load_mesh
 from pdt.geometry.normalize import Normalization, fit_unit_box
 from pdt.geometry.normals import estimate_normals
 from pdt.geometry.proximity import SurfaceQuery
+from pdt.geometry.medial import medial_points
 from pdt.geometry.sampling import sample_surface
 from pdt.limits import MAX_POINTS, MAX_SEED
 from pdt.models.denoiser import Denoiser
@@ -153,6 +154,9 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     verts = norm.apply(mesh.vertices)
     notes: list[str] = []
     if mesh.faces is None or len(mesh.faces) == 0:
+        if model.config.data.reference == "medial":
+            raise PdtError("this model takes reference points inside the body (data.reference=medial): it needs "
+                           "a mesh with faces, not a point cloud")
         pick = rng.choice(len(verts), size=n, replace=len(verts) < n)
         ref, normals = verts[pick], estimate_normals(verts)[pick]
         if sga != "none":
@@ -162,6 +166,9 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     else:
         ref, normals, _ = sample_surface(verts, mesh.faces, n, rng)
         surface = SurfaceQuery(verts, mesh.faces) if sga != "none" else None
+        if model.config.data.reference == "medial":
+            ref = medial_points(verts, mesh.faces, ref, normals,
+                                inside=surface.inside if surface is not None else None)[0]
     s = model.config.diffusion.scale
     guidance = None
     if sga != "none":

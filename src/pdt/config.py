@@ -114,13 +114,15 @@ class DiffusionConfig:
 class DataConfig:
     # procedural: random low-poly polyhedra (the built-in task); artist-procedural: bevels, lathes,
     # booleans...; meshes: the artist meshes under data.path (keypoints = their welded vertices);
-    # characters: procedural characters (targets = joints); rigs: rigged characters under data.path
+    # characters: procedural characters (targets = joints); critters: few-joint procedural characters
+    # (pdt.data.characters.critters); rigs: rigged characters under data.path
     # (glTF skins, RigNet obj + rig txt, or the ModelsResource-RigNetv1 layout; targets = deforming
     # joints); garments: procedural garments (targets = dense samples on seams and openings);
     # garment-files: GarmentCode garments under data.path (*_sim_segmentation.txt beside each mesh).
     # Join several with '+', e.g. artist-procedural+meshes, characters+rigs, garments+garment-files.
     source: str = "procedural"
     num_shapes: int = 64  # procedural sources: how many fixed shapes to generate
+    num_critters: int = 100  # critters: how many few-joint characters (fish, rays, slimes; 3-17 joints)
     path: str = ""  # meshes: a folder (searched recursively, Objaverse's glbs/ layout too) or a list file
     split: str = "train"  # meshes: train | val | test part of the fixed-seed split by file
     test_fraction: float = 0.1
@@ -130,6 +132,10 @@ class DataConfig:
     split_file: str = ""
     max_vertices: int = 8192  # meshes: drop meshes with more unique vertices (the paper's filter)
     num_points: int = 512  # N reference points per shape
+    # surface: reference points on the surface (the paper); medial: each moved to the middle of the
+    # body along its normal (pdt.geometry.medial; not in the paper), so that F(ref) is a short move
+    # for targets inside the body (joints). Used alike in training and sampling.
+    reference: str = "surface"
     seed: int = 0
     rotate_up: bool = False  # augment: random rotation about the up (y) axis
     scale_min: float = 1.0  # augment: random uniform scale in [scale_min, scale_max]
@@ -138,7 +144,8 @@ class DataConfig:
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
     def validate(self) -> None:
-        sources = ("procedural", "artist-procedural", "meshes", "characters", "rigs", "garments", "garment-files")
+        sources = ("procedural", "artist-procedural", "meshes", "characters", "critters", "rigs", "garments",
+                   "garment-files")
         parts = self.source.split("+")
         _check(all(p in sources for p in parts) and len(set(parts)) == len(parts),
                f"data.source must be one of {', '.join(sources)} or several joined by '+'; got {self.source!r}")
@@ -148,7 +155,9 @@ class DataConfig:
         _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")
+        _check(self.num_critters >= 1, "data.num_critters must be >= 1")
         _check(self.num_points >= 1, "data.num_points must be >= 1")
+        _check(self.reference in ("surface", "medial"), "data.reference must be surface or medial")
         _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")
         _check(self.workers >= 0, "data.workers must be >= 0")
 

@@ -92,17 +92,22 @@ def load_shapes(cfg: Config, progress: bool = False) -> list:
 
             shapes += garment_shapes(d.path, seed=d.seed)
             continue
+        count = d.num_shapes
         if source == "characters":
             from pdt.data.characters import character_shapes as make
+        elif source == "critters":
+            from pdt.data.characters import FEW_JOINT_KINDS, character_shapes
+
+            make, count = (lambda n, seed: character_shapes(n, seed, kinds=FEW_JOINT_KINDS)), d.num_critters
         elif source == "garments":
             from pdt.data.procedural_garments import garment_shapes_procedural as make
         else:
             make = procedural_shapes if source == "procedural" else artist_shapes
-        build = lambda make=make: make(d.num_shapes, d.seed)  # noqa: E731
+        build = lambda make=make, count=count: make(count, d.seed)  # noqa: E731
         # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
         if d.cache:
             Path(d.cache).mkdir(parents=True, exist_ok=True)
-            shapes += cached_shapes(Path(d.cache) / f"{source}-n{d.num_shapes}-seed{d.seed}.npz", build)
+            shapes += cached_shapes(Path(d.cache) / f"{source}-n{count}-seed{d.seed}.npz", build)
         else:
             shapes += build()
     return shapes
@@ -134,7 +139,8 @@ def build_shapes(cfg: Config, progress: bool = False) -> ShapeDataset:
     d = cfg.data
     shapes = load_shapes(cfg, progress)
     scale = (d.scale_min, d.scale_max) if (d.scale_min, d.scale_max) != (1.0, 1.0) else None
-    return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale)
+    return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale,
+                        reference=d.reference)
 
 
 def build_model(cfg: Config) -> torch.nn.Module:

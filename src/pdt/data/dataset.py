@@ -24,6 +24,7 @@ import torch
 from pdt.data.shape import Shape
 from pdt.errors import PdtError
 from pdt.geometry.io import atomic_write
+from pdt.geometry.medial import medial_points
 from pdt.geometry.normalize import fit_unit_box
 from pdt.geometry.sampling import sample_surface
 from pdt.matching import match
@@ -34,6 +35,8 @@ class ShapeDataset(torch.utils.data.Dataset):
     "ref" (N, 3) reference points on its surface, "x0" (N, 3) = F(ref), the nearest target
     of each reference point, "normals" (N, 3) unit face normals at the reference points.
 
+    reference: "surface" (the paper) or "medial" (each reference point moved to the middle of the
+    body along its normal, `pdt.geometry.medial`); the normals stay the surface's.
     rotate_up: augment by a random rotation about the up axis (y).
     scale_range: augment by a uniform random scale in (lo, hi).
     Both transform the mesh and its targets alike; if the shape then leaves the unit box
@@ -48,6 +51,7 @@ class ShapeDataset(torch.utils.data.Dataset):
         rotate_up: bool = False,
         scale_range: tuple[float, float] | None = None,
         length: int | None = None,
+        reference: str = "surface",
     ):
         if not shapes:
             raise PdtError("dataset: no shapes given")
@@ -66,6 +70,9 @@ class ShapeDataset(torch.utils.data.Dataset):
         self.rotate_up = rotate_up
         self.scale_range = scale_range
         self.length = len(shapes) if length is None else int(length)
+        if reference not in ("surface", "medial"):
+            raise PdtError(f"dataset: reference must be surface or medial, got {reference!r}")
+        self.reference = reference
         self._draws = 0
 
     def __len__(self) -> int:
@@ -82,6 +89,8 @@ class ShapeDataset(torch.utils.data.Dataset):
         shape = self.shapes[shape_index]
         vertices, targets = self._augment(shape, rng)
         ref, normals, _ = sample_surface(vertices, shape.faces, self.num_points, rng)
+        if self.reference == "medial":
+            ref = medial_points(vertices, shape.faces, ref, normals)[0]
         x0, _ = match(ref, targets)
         return {
             "ref": torch.from_numpy(ref.astype(np.float32)),

@@ -39,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from pdt.data.characters.body import MIN_JOINT_GAP, bounds, grid_field, is_closed_manifold, march, point_field, primitives, valid
+from pdt.data.characters.critters import FEW_JOINT_BUILDERS, FEW_JOINT_KINDS
 from pdt.data.characters.kinds import BUILDERS
 from pdt.data.shape import Shape
 from pdt.errors import PdtError
@@ -46,6 +47,7 @@ from pdt.geometry.normalize import fit_unit_box
 from pdt.rigging.rig import Rig
 
 __all__ = ["KINDS", "KIND_WEIGHTS", "DEFAULT_RESOLUTION", "MIN_RADIUS_VOXELS", "MIN_JOINT_GAP", "JOINT_COUNT_RANGES",
+           "FEW_JOINT_KINDS",
            "random_character", "characters", "character_shapes", "is_closed_manifold"]
 
 KINDS = ("biped", "quadruped", "bird", "multileg", "serpent", "theropod")
@@ -61,7 +63,10 @@ JOINT_COUNT_RANGES = {
     "multileg": (26, 46),
     "serpent": (10, 26),
     "theropod": (22, 46),
+    "swimmer": (4, 12),
+    "blob": (3, 17),
 }
+_BUILDERS = {**BUILDERS, **FEW_JOINT_BUILDERS}
 
 
 def random_character(rng: np.random.Generator, kind: str | None = None,
@@ -71,8 +76,8 @@ def random_character(rng: np.random.Generator, kind: str | None = None,
     the unit-box frame; Shape.targets == Rig.joints, Shape.name == kind."""
     if kind is None:
         kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
-    if kind not in KINDS:
-        raise PdtError(f"unknown character kind {kind!r}; choose one of {', '.join(KINDS)}")
+    if kind not in _BUILDERS:
+        raise PdtError(f"unknown character kind {kind!r}; choose one of {', '.join(_BUILDERS)}")
     resolution = int(resolution)
     if resolution < 24:
         raise PdtError(f"character resolution must be at least 24, got {resolution}")
@@ -107,7 +112,7 @@ def character_shapes(n: int, seed: int, kinds=None, resolution: int = DEFAULT_RE
 
 def _attempt(rng, kind, resolution, min_voxels):
     """One draw: skeleton, pose, field, mesh, checks. None when a check fails."""
-    sk = BUILDERS[kind](rng)
+    sk = _BUILDERS[kind](rng)
     joints, ells = sk.pose(rng)
     parents = np.array(sk.parents, dtype=np.int64)
     child = np.flatnonzero(parents >= 0)
