@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pdt.cli_batch import add_batch_parser
 from pdt.cli_demo import add_demo_parser
 from pdt.cli_evaluate import add_evaluate_parser
 from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, Parser, check_paths, integer, real
@@ -374,6 +375,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_evaluate_parser(sub)
 
     add_demo_parser(sub)
+
+    add_batch_parser(sub)
     return p
 
 
