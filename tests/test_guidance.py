@@ -49,12 +49,21 @@ def run(d, x0, guidance, seed=0, steps=None, method="ddpm"):
 
 @pytest.mark.parametrize("kind", [SurfaceGuidance, InwardGuidance])
 @pytest.mark.parametrize("exact", [False, True])
-def test_rho_zero_is_unguided(cube, kind, exact):
+def test_rho_zero_is_unguided_and_guidance_is_continuous_in_rho(cube, kind, exact):
+    """rho = 0 is the unguided sampler exactly; a small rho (which runs the guided branch, exact or
+    not) moves the result a little, and a larger rho moves it more."""
     d = Diffusion(get_schedule("exponential", 1000))
     x0 = targets_off_surface()
-    plain = run(d, x0, None)
-    zero = run(d, x0, kind(cube, SCALE, rho=0.0, t_max=1000, exact=exact))
+    plain = run(d, x0, None, steps=50)
+    zero = run(d, x0, kind(cube, SCALE, rho=0.0, t_max=1000, exact=exact), steps=50)
     assert torch.equal(plain, zero)
+    # against the unguided result passed through the same final step (inward SGA's finalize moves
+    # points left outside onto the inside, whatever rho > 0 is)
+    moved = {}
+    for rho in (1e-5, 1e-2):
+        g = kind(cube, SCALE, rho=rho, t_max=1000, exact=exact)
+        moved[rho] = (run(d, x0, g, steps=50) - g.finalize(plain)).abs().max()
+    assert 0 < moved[1e-5] < 1e-2 * SCALE and moved[1e-5] < moved[1e-2]
 
 
 @pytest.mark.parametrize("exact", [False, True])
@@ -78,23 +87,41 @@ def test_exact_and_jacobian_free_agree_where_x0_hat_is_x_t(cube):
 
 
 def test_exact_gradient_matches_finite_difference(cube):
-    # a linear "network" eps = 0.5 x_t: x0_hat = (1 - 0.5 s) / sqrt(a) * x_t, so d x0_hat/d x_t is a scalar
-    d = Diffusion(get_schedule("linear", 100))
-    g = SurfaceGuidance(cube, SCALE, rho=1.0, t_max=100, exact=True)
-    x = (torch.rand(1, 10, 3, dtype=torch.float64) - 0.5) * 2
-    t = 50
-    a = d.alpha_bar[t]
-    x0_hat = (x - (1 - a) ** 0.5 * 0.5 * x) / a**0.5
-    jac = (1 - (1 - a) ** 0.5 * 0.5) / a**0.5
+    """The exact SGA step of the sampler moves x_t by -rho J^T g, J = d x0_hat / d x_t through a
+    nonlinear network that couples the points, g = the guidance gradient at x0_hat: checked against
+    central finite differences of <x0_hat(x), g>, on the sampler's own first step."""
+    d = Diffusion(get_schedule("exponential", 100))
+    rho = 1e-3
+    w = torch.tensor([[0.3, -0.2, 0.1], [0.05, 0.4, -0.1], [0.2, 0.1, 0.3]], dtype=torch.float64)
 
-    def eps_fn(x_t, tt):
-        return 0.5 * x_t
+    def eps_fn(x_t, t):  # nonlinear, and each point's eps depends on its neighbour
+        return torch.tanh(x_t @ w) + 0.2 * torch.roll(x_t, 1, dims=1) ** 2
 
-    # the vector-Jacobian product the sampler takes, against the analytic chain rule
-    x_in = x.clone().requires_grad_(True)
-    x0h = (x_in - (1 - a) ** 0.5 * eps_fn(x_in, None)) / a**0.5
-    grad = torch.autograd.grad(x0h, x_in, grad_outputs=g.grad_x0(x0h.detach()))[0]
-    assert torch.allclose(grad, jac * g.grad_x0(x0_hat), atol=1e-10)
+    x_T = (torch.rand(1, 10, 3, generator=torch.Generator().manual_seed(5), dtype=torch.float64) - 0.5) * 2
+
+    def first_step(guidance):
+        states = []
+        sample(eps_fn, x_T, d, steps=2, guidance=guidance, generator=torch.Generator().manual_seed(0),
+               callback=lambda k, t, x, x0h: states.append((t, x.clone())))
+        return states
+    plain, guided = first_step(None), first_step(SurfaceGuidance(cube, SCALE, rho=rho, t_max=100, exact=True))
+    t = plain[0][0]
+    assert t == 99  # the first step, at high noise where J is far from the identity
+    moved = (plain[1][1] - guided[1][1]) / rho  # = J^T g (same noise in both runs)
+    a = float(d.alpha_bar[t])
+    tt = torch.full((1,), t)
+
+    def x0_hat(x):
+        return (x - (1 - a) ** 0.5 * eps_fn(x, tt)) / a**0.5
+    g = SurfaceGuidance(cube, SCALE, rho=rho, t_max=100, exact=True).grad_x0(x0_hat(x_T))
+    h, fd = 1e-6, torch.zeros_like(x_T)
+    for j in range(x_T.numel()):
+        e = torch.zeros_like(x_T).view(-1)
+        e[j] = h
+        e = e.view_as(x_T)
+        fd.view(-1)[j] = ((x0_hat(x_T + e) * g).sum() - (x0_hat(x_T - e) * g).sum()) / (2 * h)
+    assert torch.allclose(moved, fd, rtol=1e-5, atol=1e-7), (moved - fd).abs().max()
+    assert not torch.allclose(moved, g / a**0.5, rtol=1e-2)  # the Jacobian-free step differs here
 
 
 def test_inward_guidance_ends_inside(cube):

@@ -37,8 +37,9 @@ def test_callback_and_trajectory():
                  callback=lambda k, t, x, x0h: seen.append((k, t)), record_every=5)
     assert [k for k, _ in seen] == list(range(20))
     assert seen[0][1] == 99 and seen[-1][1] == 0, "from t = T down to t = 1"
-    assert out.trajectory_t == [100, 74, 48, 22, 0][: len(out.trajectory_t)] or out.trajectory_t[-1] == 0
-    assert len(out.trajectory_x) == 5 and out.trajectory_t[-1] == 0
+    # a record every 5 steps (the paper's t = step index + 1, before the step) and one at the end (t = 0)
+    assert out.trajectory_t == [t + 1 for k, t in seen if k % 5 == 0] + [0]
+    assert len(out.trajectory_t) == 5 and len(out.trajectory_x) == len(out.trajectory_x0) == 5
     assert torch.equal(out.trajectory_x[-1], out.x0)
 
 

@@ -64,6 +64,33 @@ def test_forward_process_moments(name):
         assert x_t.var().item() == pytest.approx(1 - ab, rel=0.05, abs=1e-12)
 
 
+def test_sampler_ddpm_step_is_the_posterior():
+    """With an exact denoiser, every step of the DDPM sampler (no respacing) draws x_{t-1} from
+    Diffusion.posterior(x0, x_t, t): its mean plus sqrt(var) times the step's noise."""
+    from pdt.diffusion.samplers import sample
+
+    d = Diffusion(linear(50))
+    x0 = torch.randn(2, 6, 3, dtype=torch.float64)
+    ab = torch.as_tensor(d.alpha_bar, dtype=torch.float64)
+
+    def eps_fn(x_t, t):
+        a = ab[t].view(-1, 1, 1)
+        return (x_t - a.sqrt() * x0) / (1 - a).sqrt()
+
+    states = []
+    x_T = torch.randn(x0.shape, dtype=torch.float64)
+    out = sample(eps_fn, x_T, d, generator=torch.Generator().manual_seed(3),
+                 callback=lambda k, t, x, x0h: states.append((t, x.clone())))
+    replay = torch.Generator().manual_seed(3)  # the sampler draws one noise tensor per step with t > 0
+    nxt = [x for _, x in states[1:]] + [out.x0]
+    assert [t for t, _ in states] == list(range(49, -1, -1))
+    for (t, x), x_next in zip(states, nxt):
+        mean, var = d.posterior(x0, x, torch.full((2,), t))
+        if t > 0:
+            mean = mean + var.sqrt() * torch.randn(x.shape, generator=replay, dtype=x.dtype)
+        assert torch.allclose(x_next, mean, atol=1e-9), t
+
+
 def test_posterior_closed_form():
     d = Diffusion(linear(50))
     # the posterior mean written with x0 equals the eps form used by the sampler
