@@ -167,8 +167,7 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
         ref, normals, _ = sample_surface(verts, mesh.faces, n, rng)
         surface = SurfaceQuery(verts, mesh.faces) if sga != "none" else None
         if model.config.data.reference == "medial":
-            ref = medial_points(verts, mesh.faces, ref, normals,
-                                inside=surface.inside if surface is not None else None)[0]
+            ref = medial_points(verts, mesh.faces, ref, normals)[0]  # the same inside test as in training
     s = model.config.diffusion.scale
     guidance = None
     if sga != "none":

@@ -32,12 +32,12 @@ def _first_hits(scene, origins: np.ndarray, directions: np.ndarray) -> np.ndarra
     return d
 
 
-def medial_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, normals: np.ndarray,
-                  inside=None) -> tuple[np.ndarray, np.ndarray]:
+def medial_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray,
+                  normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """points (M, 3) on the surface with unit normals (M, 3) -> (medial (M, 3) float64, moved (M,)
     bool): each point moved to the middle of the body along its normal (module notes); `moved` is
-    False where it stayed on the surface. `inside` (points -> bool array) is the inside test,
-    by default libigl's fast winding number on the mesh."""
+    False where it stayed on the surface. Inside means |fast winding number| > 0.5 (libigl), so
+    that inside-out meshes count as solid, in training and in sampling alike."""
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.ascontiguousarray(faces, dtype=np.int64)
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -46,11 +46,10 @@ def medial_points(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, n
         raise PdtError("medial reference points need a mesh with faces")
     if len(p) == 0:
         return p.copy(), np.zeros(0, dtype=bool)
-    if inside is None:
-        import igl
+    import igl
 
-        def inside(q):
-            return np.abs(igl.fast_winding_number(v, f, np.ascontiguousarray(q, dtype=np.float64))) > 0.5
+    def inside(q):
+        return np.abs(igl.fast_winding_number(v, f, np.ascontiguousarray(q, dtype=np.float64))) > 0.5
     scene = fcpw.scene_3D()
     scene.set_object_count(1)
     scene.set_object_vertices(np.asfortranarray(v, dtype=np.float32), 0)
