@@ -19,7 +19,8 @@ def oracle(d: Diffusion, x0: torch.Tensor):
 
 
 @pytest.mark.parametrize("name", sorted(SCHEDULES))
-@pytest.mark.parametrize("method,steps", [("ddpm", None), ("ddpm", 50), ("ddim", 50), ("ddim", 7)])
+@pytest.mark.parametrize("method,steps", [("ddpm", None), ("ddpm", 50), ("ddim", 50), ("ddim", 7),
+                                          ("dpmpp2m", 50), ("dpmpp2m", 7)])
 def test_oracle_recovers_x0(name, method, steps):
     d = Diffusion(get_schedule(name, 1000))
     g = torch.Generator().manual_seed(0)
@@ -27,6 +28,37 @@ def test_oracle_recovers_x0(name, method, steps):
     x_T = torch.randn(x0.shape, generator=g, dtype=torch.float64)
     out = sample(oracle(d, x0), x_T, d, steps=steps, method=method, generator=g)
     assert torch.allclose(out.x0, x0, atol=1e-6), (out.x0 - x0).abs().max()
+
+
+def test_dpmpp2m_solves_the_probability_flow_ode_to_second_order():
+    """For Gaussian data x0 ~ N(0, s^2 I) the ideal denoiser is known in closed form and the
+    probability-flow ODE maps x_T to s x_T / sqrt(abar_T s^2 + 1 - abar_T). On the exponential
+    schedule, DPM-Solver++(2M) at 10 evaluations lands 50 times closer than DDIM (its first-order
+    special case), and its error falls faster than linearly in the step count."""
+    d = Diffusion(get_schedule("exponential", 1000))
+    ab = torch.as_tensor(d.alpha_bar)
+    s = 0.3
+
+    def eps_fn(x, t):
+        a = ab[t].view(-1, 1, 1)
+        x0 = a.sqrt() * s**2 / (a * s**2 + 1 - a) * x
+        return (x - a.sqrt() * x0) / (1 - a).sqrt()
+
+    x_T = torch.randn(1, 256, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    exact = s * x_T / torch.sqrt(ab[-1] * s**2 + 1 - ab[-1])
+
+    def err(method, n):
+        return float((sample(eps_fn, x_T, d, steps=n, method=method).x0 - exact).abs().max() / exact.abs().max())
+
+    e10, e40 = err("dpmpp2m", 10), err("dpmpp2m", 40)
+    assert e10 * 50 < err("ddim", 10), (e10, err("ddim", 10))
+    assert e40 < e10 / 4 and e40 < 1e-3, (e10, e40)
+
+
+def test_unknown_sampler_is_refused():
+    d = Diffusion(get_schedule("linear", 10))
+    with pytest.raises(ValueError, match="dpmpp2m"):
+        sample(lambda x, t: x, torch.zeros(1, 2, 3), d, method="euler")
 
 
 def test_callback_and_trajectory():

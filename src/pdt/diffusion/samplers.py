@@ -1,7 +1,13 @@
 """Samplers with one signature: `sample(eps_fn, x_T, diffusion, ...)`.
 
 - `ddpm`: ancestral sampling (the paper's; all T steps, or a respaced subset of them);
-- `ddim`: deterministic DDIM (eta = 0) on the same respaced subset.
+- `ddim`: deterministic DDIM (eta = 0) on the same respaced subset;
+- `dpmpp2m`: DPM-Solver++(2M) (Lu et al. 2022), the multistep second-order solver of the
+  probability-flow ODE in its data-prediction form, on the same subset and the same alpha_bar curve.
+  With h = lambda_s - lambda_t (lambda = log(sqrt(alpha_bar) / sqrt(1 - alpha_bar))) a step is
+  x_s = (sigma_s / sigma_t) x_t - alpha_s (exp(-h) - 1) D, where D is the x0 estimate on the first
+  step and (1 + 1/(2r)) x0_k - 1/(2r) x0_{k-1} (r = h_{k-1} / h_k) after it; the last step (to
+  alpha_bar = 1) returns the x0 estimate, as DDIM's does.
 A respaced run keeps the original alpha_bar curve at the chosen steps, which matters under the
 exponential schedule, where almost all the noise is added near t = T.
 
@@ -19,6 +25,7 @@ import torch
 
 from pdt.diffusion.ddpm import Diffusion
 
+SAMPLERS = ("ddpm", "ddim", "dpmpp2m")
 EpsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
@@ -56,14 +63,15 @@ def sample(eps_fn: EpsFn, x_T: torch.Tensor, diffusion: Diffusion, *, steps: int
     called once per step (k counts steps done). record_every > 0 stores x_t and x0_hat every that
     many steps and at the end.
     """
-    if method not in ("ddpm", "ddim"):
-        raise ValueError(f"unknown sampler {method!r}; use ddpm or ddim")
+    if method not in SAMPLERS:
+        raise ValueError(f"unknown sampler {method!r}; use {', '.join(SAMPLERS)}")
     ts = respaced_steps(diffusion.T, steps)
     ab = diffusion.alpha_bar[ts]
     ab_prev = np.concatenate([[1.0], ab[:-1]])
     x = x_T
     result = SampleResult(x0=x_T)
     b = x.shape[0]
+    x0_last, h_last = None, None  # dpmpp2m's history: the previous x0 estimate and step in lambda
     for k, i in enumerate(range(len(ts) - 1, -1, -1)):
         t = int(ts[i])
         tt = torch.full((b,), t, dtype=torch.long, device=x.device)
@@ -90,8 +98,19 @@ def sample(eps_fn: EpsFn, x_T: torch.Tensor, diffusion: Diffusion, *, steps: int
                 x_next = mean + var**0.5 * noise
             else:
                 x_next = mean
-        else:
+        elif method == "ddim":
             x_next = a_prev**0.5 * x0_hat + (1 - a_prev) ** 0.5 * eps
+        elif i == 0:  # dpmpp2m, last step: sigma_s = 0
+            x_next = x0_hat
+        else:  # dpmpp2m
+            lam_t = 0.5 * np.log(a_t / (1 - a_t))
+            h = 0.5 * np.log(a_prev / (1 - a_prev)) - lam_t
+            d = x0_hat
+            if x0_last is not None:
+                r = h_last / h
+                d = (1 + 0.5 / r) * x0_hat - (0.5 / r) * x0_last
+            x_next = ((1 - a_prev) / (1 - a_t)) ** 0.5 * x - a_prev**0.5 * np.expm1(-h) * d
+            x0_last, h_last = x0_hat, h
         if grad is not None:
             x_next = x_next - guidance.rho * grad
         if record_every > 0 and (k % record_every == 0):

@@ -148,15 +148,21 @@ def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> d
     return evaluate_shape_outputs(artist, methods, model, o)[0]
 
 
+def densify_artist(artist: Mesh, resolution: int) -> Mesh:
+    """The evaluation's input: the artist mesh re-meshed densely (winding number + marching cubes at
+    `resolution`), so that no method can read the artist's vertices off it."""
+    try:
+        return Mesh(*densify(artist.vertices, artist.faces, resolution=resolution))
+    except PdtError:  # an open sheet has no inside: thicken it into a thin slab (densify's `shell`)
+        return Mesh(*densify(artist.vertices, artist.faces, resolution=resolution, shell=1.0))
+
+
 def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptions):
     """(method -> metrics, the densified input, method -> output mesh)."""
     from pdt.apps.remesh import remesh
 
     rng = np.random.default_rng(o.seed)
-    try:
-        dense = Mesh(*densify(artist.vertices, artist.faces, resolution=o.resolution))
-    except PdtError:  # an open sheet has no inside: thicken it into a thin slab (densify's `shell`)
-        dense = Mesh(*densify(artist.vertices, artist.faces, resolution=o.resolution, shell=1.0))
+    dense = densify_artist(artist, o.resolution)
     outputs: dict[str, Mesh] = {}
     threshold, min_cluster = clustering_options(model, o)
     if "pdt" in methods:
