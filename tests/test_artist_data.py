@@ -1,7 +1,6 @@
 """Artist-mesh data: welding against the lowpoly manifest, world-space scenes, finding, splitting,
 preprocessing and its cache."""
 
-import csv
 import time
 from pathlib import Path
 
@@ -21,25 +20,17 @@ from pdt.data.artist import (
 )
 from pdt.data.shape import Shape
 from pdt.geometry.io import load_mesh
-
-LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
-MANIFEST = LOWPOLY / "manifest.csv"
-needs_lowpoly = pytest.mark.skipif(not MANIFEST.is_file(), reason=f"shared lowpoly data not found at {LOWPOLY}")
+from real_data import is_shared, manifest, roots
 
 
-def _manifest() -> list[dict]:
-    with open(MANIFEST, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
-@needs_lowpoly
-def test_manifest_counts_reproduced_for_every_shipped_mesh():
-    rows = _manifest()
-    assert len(rows) == 243
+@pytest.mark.parametrize("lowpoly", roots("lowpoly"))
+def test_manifest_counts_reproduced_for_every_shipped_mesh(lowpoly):
+    rows = manifest(lowpoly)
+    assert len(rows) == (243 if is_shared(lowpoly) else 9)
     mismatches = []
     start = time.perf_counter()
     for row in rows:
-        path = LOWPOLY / row["file"]
+        path = lowpoly / row["file"]
         mesh = load_mesh(path, require_faces=True)
         unique, faces, inverse = weld(mesh.vertices, mesh.faces)
         got = {"vertex_count": len(unique), "face_count": len(faces), "components": count_components(faces)}
@@ -53,10 +44,10 @@ def test_manifest_counts_reproduced_for_every_shipped_mesh():
     assert elapsed < 40, f"loading and welding all meshes took {elapsed:.1f} s"
 
 
-@needs_lowpoly
-def test_load_artist_mesh_shipped():
-    row = _manifest()[0]
-    shape = load_artist_mesh(LOWPOLY / row["file"], root=LOWPOLY)
+@pytest.mark.parametrize("lowpoly", roots("lowpoly"))
+def test_load_artist_mesh_shipped(lowpoly):
+    row = manifest(lowpoly)[0]
+    shape = load_artist_mesh(lowpoly / row["file"], root=lowpoly)
     assert shape.name == row["file"]
     assert len(shape.targets) == int(row["vertex_count"])
     np.testing.assert_array_equal(shape.targets, shape.vertices)

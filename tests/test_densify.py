@@ -1,7 +1,5 @@
 """Densifying artist meshes into scan-like inputs."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
@@ -12,9 +10,7 @@ from pdt.errors import PdtError
 from pdt.geometry.densify import densify
 from pdt.geometry.proximity import SurfaceQuery
 from pdt.geometry.sampling import sample_surface
-
-LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
-SHIPPED = LOWPOLY / "kenney" / "Castle_Kit_1.0" / "door.glb"
+from real_data import FIXTURES
 
 
 def _check_valid(v, f):
@@ -63,9 +59,9 @@ def test_subdivide_keeps_surface_and_vertices():
     assert _kept(cube.vertices, v, 1.0) == 1.0  # by design: not for evaluation
 
 
-@pytest.mark.skipif(not SHIPPED.is_file(), reason=f"shared lowpoly mesh not found at {SHIPPED}")
 def test_winding_shipped_mesh():
-    shape = load_artist_mesh(SHIPPED)  # unit box, 114 vertices
+    # Kenney's CC0 castle door, committed under tests/data (the same file as ../shared/data/lowpoly's)
+    shape = load_artist_mesh(FIXTURES / "lowpoly" / "kenney" / "Castle_Kit_1.0" / "door.glb")  # unit box, 114 vertices
     v, f = densify(shape.vertices, shape.faces, resolution=64)
     _check_valid(v, f)
     assert len(v) > 20 * len(shape.vertices)

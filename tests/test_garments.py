@@ -22,11 +22,8 @@ from pdt.data.garments import (
 from pdt.errors import PdtError
 from pdt.geometry.io import read_obj
 from pdt.geometry.normalize import fit_unit_box
+from real_data import garment_roots, is_shared, write_procedural_garments
 from segment_helpers import segment_distances
-
-GARMENTS = Path(__file__).parents[2] / "shared" / "data" / "garments"
-MANIFEST = GARMENTS / "manifest.csv"
-needs_garments = pytest.mark.skipif(not MANIFEST.is_file(), reason=f"shared garment data not found at {GARMENTS}")
 
 
 def check_structure(g: Garment) -> dict:
@@ -76,15 +73,23 @@ def check_structure(g: Garment) -> dict:
 # the shipped garments
 
 
+@pytest.fixture(scope="module", params=garment_roots())
+def garments(request, tmp_path_factory):
+    """A garment folder in the shared layout: procedural garments written here (every clone), and
+    ../shared/data/garments where it is present."""
+    if request.param is None:
+        return write_procedural_garments(tmp_path_factory.mktemp("garments"))
+    return request.param
+
+
 @pytest.fixture(scope="module")
-def shipped():
-    return [(mesh, seg, load_garment(mesh, seg)) for mesh, seg in find_garments(GARMENTS)]
+def shipped(garments):
+    return [(mesh, seg, load_garment(mesh, seg)) for mesh, seg in find_garments(garments)]
 
 
-@needs_garments
-def test_every_shipped_garment(shipped):
-    rows = {r["name"]: r for r in csv.DictReader(open(MANIFEST, newline=""))}
-    assert sorted(rows) == sorted(g.name for _, _, g in shipped) and len(rows) == 12
+def test_every_shipped_garment(shipped, garments):
+    rows = {r["name"]: r for r in csv.DictReader(open(garments / "manifest.csv", newline=""))}
+    assert sorted(rows) == sorted(g.name for _, _, g in shipped) and len(rows) == (12 if is_shared(garments) else 3)
     print()
     print(f"{'garment':18s} {'V':>6s} {'seamV':>6s} {'seamE':>6s} {'bridge':>6s} {'lone':>4s} {'bndE':>5s} {'loops':>5s} {'seamlines':>9s}")
     for mesh, seg, g in shipped:
@@ -113,7 +118,6 @@ def test_every_shipped_garment(shipped):
         )
 
 
-@needs_garments
 def test_shipped_line_samples_lie_on_seam_or_boundary_edges(shipped):
     for _, _, g in shipped:
         shape = garment_shape(g, 2048, seed=3)
@@ -136,13 +140,13 @@ def test_shipped_line_samples_lie_on_seam_or_boundary_edges(shipped):
         assert abs((db < 1e-9).mean() - expected) < 0.05
 
 
-@needs_garments
-def test_garment_shapes_folder_and_determinism():
-    shapes = garment_shapes(GARMENTS / "shirt_mean", n_line_samples=64, seed=1)
-    assert len(shapes) == 1 and shapes[0].name == "shirt_mean" and shapes[0].targets.shape == (64, 3)
-    again = garment_shapes(GARMENTS / "shirt_mean", n_line_samples=64, seed=1)
+def test_garment_shapes_folder_and_determinism(garments):
+    name = "shirt_mean" if is_shared(garments) else "proc_2_top"
+    shapes = garment_shapes(garments / name, n_line_samples=64, seed=1)
+    assert len(shapes) == 1 and shapes[0].name == name and shapes[0].targets.shape == (64, 3)
+    again = garment_shapes(garments / name, n_line_samples=64, seed=1)
     assert np.array_equal(shapes[0].targets, again[0].targets)
-    other = garment_shapes(GARMENTS / "shirt_mean", n_line_samples=64, seed=2)
+    other = garment_shapes(garments / name, n_line_samples=64, seed=2)
     assert not np.array_equal(shapes[0].targets, other[0].targets)
 
 

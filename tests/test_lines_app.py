@@ -1,6 +1,5 @@
 """Feature lines end to end: a learning test on procedural garments, `pdt lines` (OBJ, PLY, JSON),
 bad inputs, and `pdt evaluate lines` on the shipped garments with the density test."""
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,8 +12,7 @@ from pdt.geometry.io import Mesh, save_mesh
 from pdt.lines.polyline_io import read_polylines
 from pdt.models.denoiser import Denoiser
 
-GARMENTS = Path(__file__).parents[2] / "shared" / "data" / "garments"
-needs_garments = pytest.mark.skipif(not (GARMENTS / "manifest.csv").is_file(), reason=f"no shared garments at {GARMENTS}")
+from real_data import garment_roots, write_procedural_garments
 
 
 def scores(model, shape, sga, seed=0):
@@ -101,10 +99,12 @@ def test_cli_lines_bad_input(tmp_path, trained_lines, garment_file, bad, capsys)
     assert not out.exists()
 
 
-@needs_garments
-def test_cli_evaluate_lines_density(tmp_path, trained_lines):
+@pytest.mark.parametrize("garments", garment_roots())
+def test_cli_evaluate_lines_density(tmp_path, trained_lines, garments):
+    if garments is None:  # every clone: procedural garments in the shared garments' layout
+        garments = write_procedural_garments(tmp_path / "garments")
     report = tmp_path / "lines.md"
-    assert main(["evaluate", "lines", "--data", str(GARMENTS), "--checkpoint", str(trained_lines[0]),
+    assert main(["evaluate", "lines", "--data", str(garments), "--checkpoint", str(trained_lines[0]),
                  "--points", "512", "1024", "--limit", "1", "--steps", "100", "-o", str(report), "--quiet"]) == 0
     text = report.read_text()
     for row in ("| pdt@512 |", "| pdt@1024 |", "| sharp |"):

@@ -1,6 +1,4 @@
 """Constrained QEM: locked vertices survive exactly, outputs stay manifold, on real and synthetic meshes."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 import trimesh
@@ -8,8 +6,7 @@ import trimesh
 from pdt.errors import PdtError
 from pdt.geometry.io import load_mesh
 from pdt.geometry.qem import constrained_qem, qem
-
-LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+from real_data import FIXTURES, manifest
 
 
 def _edges_manifold(faces):
@@ -18,19 +15,17 @@ def _edges_manifold(faces):
     return counts.max() <= 2
 
 
-def _watertight_shipped(n=4):
-    if not LOWPOLY.is_dir():
-        pytest.skip(f"shipped data not found at {LOWPOLY}")
-    import csv
-
-    rows = [r for r in csv.DictReader(open(LOWPOLY / "manifest.csv")) if r["watertight"] == "1"
+def _watertight_shipped(lowpoly, n=4):
+    rows = [r for r in manifest(lowpoly) if r["watertight"] == "1"
             and r["components"] == "1" and 30 <= int(r["vertex_count"]) <= 400]
-    return [LOWPOLY / r["file"] for r in rows[:n]]
+    return [lowpoly / r["file"] for r in rows[:n]]
 
 
 @pytest.mark.parametrize("index", range(4))
 def test_real_mesh_keeps_artist_vertices(index):
-    path = _watertight_shipped()[index]
+    # the first four such meshes of ../shared/data/lowpoly (Kenney's castle door, stairs, walls; CC0),
+    # committed under tests/data with the same manifest rows
+    path = _watertight_shipped(FIXTURES / "lowpoly")[index]
     m = load_mesh(path, require_faces=True)
     tm = trimesh.Trimesh(m.vertices, m.faces)  # merges duplicate positions (UV seams)
     k = len(tm.vertices)

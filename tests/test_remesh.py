@@ -17,7 +17,9 @@ from pdt.geometry.io import load_mesh, load_points_ply
 
 
 SRC = Path(__file__).parents[1] / "src"
-LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+# The CC0 meshes these tests read (Kenney's castle door and banner, the cushioned bench) are
+# committed under tests/data/lowpoly: the same files as in ../shared/data/lowpoly, at the same paths.
+LOWPOLY = Path(__file__).parent / "data" / "lowpoly"
 
 
 def pdt(*args):
@@ -28,8 +30,6 @@ def pdt(*args):
 
 @pytest.fixture(scope="module")
 def artist_and_dense(tmp_path_factory):
-    if not LOWPOLY.is_dir():
-        pytest.skip(f"shipped data not found at {LOWPOLY}")
     rows = [r for r in csv.DictReader(open(LOWPOLY / "manifest.csv"))
             if r["watertight"] == "1" and r["components"] == "1" and 40 <= int(r["vertex_count"]) <= 200]
     m = load_mesh(LOWPOLY / rows[0]["file"], require_faces=True)
@@ -118,8 +118,6 @@ def test_cli_point_cloud_and_bad_output(trained_tiny, tmp_path):
 
 
 def test_cli_evaluate_remesh(trained_tiny, tmp_path):
-    if not LOWPOLY.is_dir():
-        pytest.skip(f"shipped data not found at {LOWPOLY}")
     ckpt, _, _ = trained_tiny
     report = tmp_path / "rep" / "table.md"
     r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--checkpoint",
@@ -164,8 +162,6 @@ def test_oracle_keypoints_are_the_artist_vertices_that_enough_points_reach(train
 
 
 def test_cli_evaluate_remesh_oracle_without_a_checkpoint(tmp_path):
-    if not LOWPOLY.is_dir():
-        pytest.skip(f"shipped data not found at {LOWPOLY}")
     report = tmp_path / "oracle.md"
     r = pdt("evaluate", "remesh", "--data", LOWPOLY / "kenney" / "Castle_Kit_1.0", "--limit", "2", "--baseline", "oracle",
             "--baseline", "qem", "--baseline", "refsnap", "--resolution", "48", "--points", "2048", "--min-cluster", "3", "--threshold", "0.015",
@@ -201,8 +197,6 @@ def test_builtin_checkpoint_remeshes_a_held_out_mesh(tmp_path):
     from pdt.geometry.densify import densify
     from pdt.geometry.io import Mesh, save_mesh
 
-    if not LOWPOLY.is_dir():
-        pytest.skip(f"shipped data not found at {LOWPOLY}")
     ckpt = builtin_checkpoint("remesh")
     model = pdt_api.load(ckpt)
     assert model.config.sample.steps == 100 and model.step > 0

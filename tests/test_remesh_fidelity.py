@@ -2,7 +2,8 @@
 the output stays within the bound of its input (two-sided Hausdorff), keeps its pieces and crosses no
 faces the input did not, even when the keypoints leave whole parts uncovered.
 
-The sweep runs over every shared low-poly mesh, raw and densified, with hostile keypoints: only the
+The sweep runs over every low-poly mesh (the CC0 copies in tests/data on every clone, and every mesh of
+../shared/data/lowpoly where it is present), raw and densified, with hostile keypoints: only the
 artist's vertices of the upper half of the shape (the failure the guarantee exists for: the network
 covering one part and QEM collapsing the other into it). Each output is measured again here with
 more samples and another seed than the remesher used."""
@@ -18,16 +19,14 @@ from pdt.geometry.densify import densify
 from pdt.geometry.fidelity import _distances, components, hausdorff, self_intersections
 from pdt.geometry.io import Mesh, load_mesh
 from pdt.geometry.weld import weld
+from real_data import FIXTURES, is_shared, roots
 
-LOWPOLY = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
-MESHES = sorted(p for p in LOWPOLY.rglob("*.glb")) if LOWPOLY.is_dir() else []
-DENSIFIED_EVERY = 4  # the suite's share of the densified sweep
+DENSIFIED_EVERY = 4  # the suite's share of the densified sweep over the shared meshes
 DENSIFY_RESOLUTION = 64  # the sweep's densified inputs (the evaluation's are 128; 64 keeps the suite short)
 
 
-def _need_data():
-    if not MESHES:
-        pytest.skip(f"the shared low-poly meshes are not here ({LOWPOLY})")
+def _meshes(lowpoly: Path) -> list[Path]:
+    return sorted(lowpoly.rglob("*.glb"))
 
 
 def _upper_half_keypoints(mesh: Mesh) -> np.ndarray:
@@ -47,10 +46,9 @@ def _check(mesh: Mesh, res, name: str) -> dict:
                 crossings=crossings_out - crossings_in)
 
 
-def _sweep(densified: bool, every: int = 1):
-    _need_data()
+def _sweep(lowpoly: Path, densified: bool, every: int = 1):
     failures, rows = [], []
-    for path in MESHES[::every]:
+    for path in _meshes(lowpoly)[::every]:
         mesh = load_mesh(path)
         keypoints = _upper_half_keypoints(mesh)  # the artist's vertices of the upper half
         if densified:
@@ -59,7 +57,7 @@ def _sweep(densified: bool, every: int = 1):
             except PdtError:  # an open sheet: thickened, as the evaluation does
                 mesh = Mesh(*densify(mesh.vertices, mesh.faces, resolution=DENSIFY_RESOLUTION, shell=1))
         res = remesh(mesh, keypoints=keypoints)
-        row = _check(mesh, res, path.relative_to(LOWPOLY).as_posix())
+        row = _check(mesh, res, path.relative_to(lowpoly).as_posix())
         rows.append(row)
         # 10% slack over the bound: both measurements are sampled, and differ by that much at worst seen
         if row["error"] > MAX_ERROR * 1.1 or row["pieces"][1] < row["pieces"][0] or row["crossings"] > 0:
@@ -68,24 +66,27 @@ def _sweep(densified: bool, every: int = 1):
     return rows
 
 
-def test_guarantee_on_every_raw_lowpoly_mesh():
-    rows = _sweep(densified=False)
-    assert len(rows) == len(MESHES) >= 200
+@pytest.mark.parametrize("lowpoly", roots("lowpoly"))
+def test_guarantee_on_every_raw_lowpoly_mesh(lowpoly):
+    rows = _sweep(lowpoly, densified=False)
+    assert len(rows) == len(_meshes(lowpoly)) >= (200 if is_shared(lowpoly) else 9)
 
 
-def test_guarantee_on_densified_lowpoly_meshes():
-    """Every DENSIFIED_EVERY-th mesh (every one with PDT_FULL_SWEEP=1: about 12 minutes on 2 cores)."""
-    every = 1 if os.environ.get("PDT_FULL_SWEEP") == "1" else DENSIFIED_EVERY
-    rows = _sweep(densified=True, every=every)
-    assert len(rows) == len(MESHES[::every])
+@pytest.mark.parametrize("lowpoly", roots("lowpoly"))
+def test_guarantee_on_densified_lowpoly_meshes(lowpoly):
+    """All of tests/data; every DENSIFIED_EVERY-th shared mesh (every one with PDT_FULL_SWEEP=1:
+    about 12 minutes on 2 cores)."""
+    every = 1 if os.environ.get("PDT_FULL_SWEEP") == "1" or not is_shared(lowpoly) else DENSIFIED_EVERY
+    rows = _sweep(lowpoly, densified=True, every=every)
+    assert len(rows) == len(_meshes(lowpoly)[::every])
 
 
-def test_without_the_bound_the_same_keypoints_lose_parts():
+@pytest.mark.parametrize("lowpoly", roots("lowpoly"))
+def test_without_the_bound_the_same_keypoints_lose_parts(lowpoly):
     """The control: the same hostile keypoints with max_error=0 (QEM alone) stray far beyond 1% on
     most meshes, so the sweep above tests the guarantee, not easy inputs."""
-    _need_data()
     over = []
-    for path in MESHES[::10]:
+    for path in _meshes(lowpoly)[:: 10 if is_shared(lowpoly) else 1]:
         mesh = load_mesh(path)
         res = remesh(mesh, keypoints=_upper_half_keypoints(mesh), max_error=0)
         over.append(_check(mesh, res, path.name)["error"] > 5 * MAX_ERROR)
@@ -99,8 +100,8 @@ def test_gravestone_keeps_its_base_with_the_shipped_model(tmp_path):
     from pdt import api
     from pdt.checkpoints import builtin_checkpoint
 
-    _need_data()
-    path = LOWPOLY / "kenney" / "Graveyard_Kit_0.2" / "gravestoneCrossLarge.glb"
+    # Kenney's CC0 gravestone, committed under tests/data (the same file as ../shared/data/lowpoly's)
+    path = FIXTURES / "lowpoly" / "kenney" / "Graveyard_Kit_0.2" / "gravestoneCrossLarge.glb"
     mesh = load_mesh(path)
     model = api.load(builtin_checkpoint("remesh"))
     bare = remesh(mesh, model=model, steps=100, max_error=0)

@@ -1,7 +1,6 @@
 """Rigging file formats: RigNet text, glTF skins (oracle: the 70 shared characters), GLB
 writing and validation, rig JSON, the RigNetv1 dataset layout."""
 
-import csv
 import json
 import os
 import shutil
@@ -26,9 +25,10 @@ from pdt.rigging.io import (
 )
 from pdt.rigging.rig import Rig
 
-RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
-MANIFEST = RIGS / "manifest.csv"
-needs_rigs = pytest.mark.skipif(not MANIFEST.is_file(), reason=f"shared rig data not found at {RIGS}")
+from real_data import SHARED, has_shared, is_shared, manifest, roots
+
+RIGS = SHARED / "rigs"
+needs_rigs = pytest.mark.skipif(not has_shared("rigs"), reason=f"shared rig data not found at {RIGS}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -170,19 +170,16 @@ def _read_obj(path):
     return np.array(v), np.array(f, dtype=np.int64)
 
 
-def _manifest():
-    return list(csv.DictReader(open(MANIFEST))) if MANIFEST.is_file() else []
-
-
-@needs_rigs
-def test_gltf_skin_matches_oracle_for_all_characters(tmp_path):
-    """All 70 characters (about 3 s): joints, hierarchy, deforming flags, bind mesh, and our
-    RigNet writer gives the oracle's root and hier lines."""
-    rows = _manifest()
-    assert len(rows) == 70
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_gltf_skin_matches_oracle_for_all_characters(tmp_path, rigs):
+    """All 70 shared characters (about 3 s), and the two CC0 fish committed under tests/data:
+    joints, hierarchy, deforming flags, bind mesh, and our RigNet writer gives the oracle's root
+    and hier lines."""
+    rows = manifest(rigs)
+    assert len(rows) == (70 if is_shared(rigs) else 2)
     failures = []
     for row in rows:
-        glb = RIGS / row["file"]
+        glb = rigs / row["file"]
         stem = str(glb)[: -len(".glb")]
         try:
             mesh, rig = read_gltf_skin(glb)
@@ -595,9 +592,10 @@ def test_rig_json_round_trip_and_errors(tmp_path, skinned):
         assert str(bad) in _one_line(exc)
 
 
-@needs_rigs
-def test_rig_json_reads_the_oracle_joint_files():
-    stem = RIGS / "quaternius_fbx2glb" / "Dragon"
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_rig_json_reads_the_oracle_joint_files(rigs):
+    # the Dolphin has helper joints that deform nothing: its flags are not all true
+    stem = rigs / "quaternius_fbx2glb" / "Dragon" if is_shared(rigs) else rigs / "quaternius_glb" / "fish_pack" / "Dolphin"
     rig = read_rig_json(f"{stem}_joints.json")
     _, ref = read_gltf_skin(f"{stem}.glb")
     assert rig.names == ref.names and rig.parents.tolist() == ref.parents.tolist()

@@ -18,8 +18,7 @@ from pdt.models.denoiser import Denoiser
 from pdt.rigging.gltf import read_gltf_skin, validate_glb
 from pdt.rigging.io import read_rig_json, read_rignet
 
-RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
-needs_rigs = pytest.mark.skipif(not (RIGS / "manifest.csv").is_file(), reason=f"shared rigs not found at {RIGS}")
+from real_data import FIXTURES, is_shared, roots
 
 
 def predict(model, shape, sga, seed=0):
@@ -154,17 +153,18 @@ def test_cli_rig_bad_input(tmp_path, bad, capsys, trained_joints):
 
 # --- real rigs -----------------------------------------------------------------------------------
 
-@needs_rigs
-def test_rigged_loader_matches_oracle_deforming_joints():
-    chars = rigged_characters(RIGS, split="all")
-    assert len(chars) == 70
-    parts = [len(rigged_characters(RIGS, split=s)) for s in ("train", "test")]
-    assert sum(parts) == 70 and parts[1] > 0  # the hash split training uses (test_fraction 0.1)
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_rigged_loader_matches_oracle_deforming_joints(rigs):
+    n = 70 if is_shared(rigs) else 2
+    chars = rigged_characters(rigs, split="all")
+    assert len(chars) == n
+    parts = [len(rigged_characters(rigs, split=s)) for s in ("train", "test")]
+    assert sum(parts) == n and (parts[1] > 0 or not is_shared(rigs))  # the hash split training uses (test_fraction 0.1)
     from pdt.geometry.normalize import fit_unit_box
     from pdt.rigging.rig import merge_close_joints
 
     for shape, _ in chars[:10]:
-        stem = RIGS / Path(shape.name).parent / Path(shape.name).name
+        stem = rigs / Path(shape.name).parent / Path(shape.name).name
         doc = json.loads(Path(f"{stem}_joints.json").read_text())
         joints = doc["joints"] if isinstance(doc, dict) else doc
         pos = np.array([j["position"] if "position" in j else j["pos"] for j in joints if j["deforming"]])
@@ -175,10 +175,10 @@ def test_rigged_loader_matches_oracle_deforming_joints():
         assert np.abs(shape.vertices).max() <= 0.5 + 1e-9
 
 
-@needs_rigs
-def test_cli_evaluate_joints(tmp_path, trained_joints, capsys):
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_cli_evaluate_joints(tmp_path, trained_joints, capsys, rigs):
     report = tmp_path / "joints.md"
-    assert main(["evaluate", "joints", "--data", str(RIGS), "--checkpoint", str(trained_joints[0]),
+    assert main(["evaluate", "joints", "--data", str(rigs), "--checkpoint", str(trained_joints[0]),
                  "--limit", "2", "--steps", "100", "-o", str(report), "--quiet"]) == 0
     text = report.read_text()
     assert "| pdt |" in text and "| skeleton |" in text and "CD-J2J" in text
@@ -186,22 +186,23 @@ def test_cli_evaluate_joints(tmp_path, trained_joints, capsys):
     assert len(rows) == 1 + 2 * 2
 
 
-@needs_rigs
-def test_cli_evaluate_joints_split_file_procedural_and_tight_tolerance(tmp_path, trained_joints, capsys):
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_cli_evaluate_joints_split_file_procedural_and_tight_tolerance(tmp_path, trained_joints, capsys, rigs):
     """--split-file picks the fixed split's part, --procedural adds unseen procedural characters, the
-    report carries the 0.05 columns and the clustering settings it used."""
+    report carries the 0.05 columns and the clustering settings it used. Shared: the 10 val
+    characters of rigs-v1; tests/data: its one test character (the Dolphin; the Shark is train)."""
+    part, n = ("val", 10) if is_shared(rigs) else ("test", 1)
     report = tmp_path / "joints.md"
-    assert main(["evaluate", "joints", "--data", str(RIGS), "--split-file", "rigs-v1", "--split", "val",
+    assert main(["evaluate", "joints", "--data", str(rigs), "--split-file", "rigs-v1", "--split", part,
                  "--procedural", "1", "--procedural-seed", "77", "--checkpoint", str(trained_joints[0]),
                  "--steps", "20", "--threshold", "0.03", "--min-cluster", "2", "-o", str(report), "--quiet"]) == 0
     text = report.read_text()
-    assert "IoU@0.05" in text and "val of rigs-v1" in text and "threshold 0.03, min cluster 2" in text
+    assert "IoU@0.05" in text and f"{part} of rigs-v1" in text and "threshold 0.03, min cluster 2" in text
     rows = report.with_suffix(".csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 11  # 10 val characters + 1 procedural, pdt and skeleton
+    assert len(rows) == 1 + 2 * (n + 1)  # the part's characters + 1 procedural, pdt and skeleton
     assert main(["evaluate", "joints", "--procedural", "1", "--procedural-seed", "0", "-o", str(report), "--quiet"]) == 1
 
 
-@needs_rigs
 def test_cli_evaluate_joints_with_regression_baseline(tmp_path, capsys):
     """The paper's feed-forward baseline: the same PVCNN encoder regressing F(p), trained on the same
     data (model.kind=regression), evaluated through the same harness and clustering."""
@@ -211,11 +212,11 @@ def test_cli_evaluate_joints_with_regression_baseline(tmp_path, capsys):
     ckpt = api.train(cfg, tmp_path / "reg", progress=False)
     assert api.load(ckpt).config.model.kind == "regression"
     report = tmp_path / "joints.md"
-    assert main(["evaluate", "joints", "--data", str(RIGS), "--regression", str(ckpt), "--limit", "1",
+    assert main(["evaluate", "joints", "--data", str(FIXTURES / "rigs"), "--regression", str(ckpt), "--limit", "1",
                  "-o", str(report), "--quiet"]) == 0
     assert "| regression |" in report.read_text()
     # a diffusion checkpoint is refused as --regression
-    assert main(["evaluate", "joints", "--data", str(RIGS), "--regression", str(tmp_path / "missing"), "--limit", "1",
+    assert main(["evaluate", "joints", "--data", str(FIXTURES / "rigs"), "--regression", str(tmp_path / "missing"), "--limit", "1",
                  "-o", str(report), "--quiet"]) == 1
 
 

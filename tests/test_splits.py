@@ -7,8 +7,7 @@ import pytest
 
 from pdt.data.splits import draw_split, family, load_split, split_names
 from pdt.errors import PdtError
-
-RIGS = Path(__file__).parents[2] / "shared" / "data" / "rigs"
+from real_data import FIXTURES, SHARED, has_shared, is_shared, roots
 
 
 def test_rigs_v1_parts_are_disjoint_and_keep_families_together():
@@ -42,17 +41,17 @@ def test_split_files_are_checked(tmp_path):
     assert split_names(["c", "x", "b", "a"], load_split(ok), "train") == ["b", "a"]
 
 
-@pytest.mark.skipif(not (RIGS / "manifest.csv").is_file(), reason=f"shared rigs not found at {RIGS}")
-def test_rigged_loader_reads_the_split():
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_rigged_loader_reads_the_split(rigs):
+    """Every shared character lands in its part; the two under tests/data in theirs (Shark train, Dolphin test)."""
     from pdt.data.rigged import find_rigged
 
     s = load_split("rigs-v1")
+    here = {str(p.relative_to(rigs).with_suffix("")) for p in rigs.rglob("*.glb")}
+    assert len(here) == (70 if is_shared(rigs) else 2)
     for part in ("train", "val", "test"):
-        got = find_rigged(RIGS, part, split_file="rigs-v1")
-        assert sorted(str(p.relative_to(RIGS).with_suffix("")) for p, _ in got) == sorted(s[part])
-
-
-LOWPOLY_DATA = Path(__file__).parents[2] / "shared" / "data"
+        got = find_rigged(rigs, part, split_file="rigs-v1")
+        assert sorted(str(p.relative_to(rigs).with_suffix("")) for p, _ in got) == sorted(here & set(s[part]))
 
 
 def test_lowpoly_v1_parts_are_disjoint_and_the_eight_meshes_are_validation():
@@ -68,19 +67,47 @@ def test_lowpoly_v1_parts_are_disjoint_and_the_eight_meshes_are_validation():
     assert side["lowpoly/kenney/Graveyard_Kit_0.2/gravestoneCrossLarge"] == "val"
 
 
-@pytest.mark.skipif(not (LOWPOLY_DATA / "lowpoly_extra" / "manifest.csv").is_file(),
-                    reason=f"shared low-poly data not found at {LOWPOLY_DATA}")
-def test_lowpoly_v1_is_what_its_rule_draws():
+def _lowpoly_data():
+    out = [pytest.param(FIXTURES, id="fixtures")]
+    if has_shared("lowpoly") and has_shared("lowpoly_extra"):
+        out.append(pytest.param(SHARED, id="shared"))
+    return out
+
+
+@pytest.mark.parametrize("data", _lowpoly_data())
+def test_lowpoly_v1_is_what_its_rule_draws(data):
+    """Shared: the rule draws the committed file exactly. tests/data (nine of its meshes): what the
+    rule says of each mesh alone: one the shipped model trained on (train part of the hash split
+    over its file name, at most 300 vertices) is in train, one of the eight meshes is in val."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("draw", Path(__file__).parents[1] / "benchmarks" /
                                                   "draw_lowpoly_split.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    drawn = mod.draw(LOWPOLY_DATA)
     doc = json.loads((Path(__file__).parents[1] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
-    assert drawn == doc
-    from pdt.data.splits import split_mesh_paths
+    if is_shared(data):
+        assert mod.draw(data) == doc
+        from pdt.data.splits import split_mesh_paths
 
-    for part in ("train", "val", "test"):
-        assert len(split_mesh_paths(LOWPOLY_DATA, "lowpoly-v1", part)) == len(doc[part])
+        for part in ("train", "val", "test"):
+            assert len(split_mesh_paths(data, "lowpoly-v1", part)) == len(doc[part])
+        return
+    from pdt.data.artist import split_by_file
+
+    lowpoly = data / "lowpoly"
+    counts = mod._manifest(lowpoly)
+    assert len(counts) == 9
+    side = {n: part for part in ("train", "val", "test") for n in doc[part]}
+    held = {p.relative_to(lowpoly).as_posix() for p in
+            split_by_file([lowpoly / f for f in counts], 0, 0.1, root=lowpoly)["test"]}
+    seen = 0
+    for f, vertices in counts.items():
+        name = f"lowpoly/{Path(f).with_suffix('').as_posix()}"
+        assert name in side, name
+        if f not in held and vertices <= mod.SHIPPED_MAX_VERTICES:
+            assert side[name] == "train", name
+            seen += 1
+        if name in doc["eight_mesh_list"]:
+            assert f in held and side[name] == "val", name
+    assert seen >= 3 and "lowpoly/kenney/Graveyard_Kit_0.2/gravestoneCrossLarge" in doc["eight_mesh_list"]

@@ -157,11 +157,9 @@ def test_ddp_two_processes_end_identical(tmp_path):
 def test_training_sources(tmp_path):
     from pdt.training import load_shapes
 
-    lowpoly = Path(__file__).parents[2] / "shared" / "data" / "lowpoly"
+    lowpoly = Path(__file__).parent / "data" / "lowpoly"  # CC0 meshes committed as fixtures (tests/data/README.md)
     art = load_shapes(load_config("tiny", ["data.source=artist-procedural", "data.num_shapes=3"]))
     assert len(art) == 3 and all(len(s.targets) >= 8 for s in art)
-    if not lowpoly.is_dir():
-        pytest.skip("shipped data missing")
     cfg = load_config("tiny", ["data.source=artist-procedural+meshes", "data.num_shapes=2",
                                f"data.path={lowpoly / 'kenney' / 'Castle_Kit_1.0'}", "data.split=train",
                                f"data.cache={tmp_path}", "data.max_vertices=300"])
