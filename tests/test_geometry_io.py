@@ -157,3 +157,42 @@ def test_obj_polygons_negative_indices_groups_and_points(tmp_path):
     assert load_mesh(cloud).is_point_cloud
     with pytest.raises(PdtError, match="point cloud"):
         load_mesh(cloud, require_faces=True)
+
+
+def test_one_obj_reader_for_faces_and_lines(tmp_path):
+    """`read_obj_records` parses the kinds asked for and only counts the others: the mesh reader
+    never fails on `l` records, the polyline reader never on `f` records."""
+    from pdt.geometry.io import read_obj_records
+
+    path = tmp_path / "both.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nl 1 2 3 1\nv 1 1 1\nl -1 -2\nl 1 9\n")
+    rec = read_obj_records(path, "vf")
+    assert rec.counts == {"v": 4, "f": 1, "l": 3} and rec.lines is None
+    assert rec.faces.tolist() == [[0, 1, 2]] and len(rec.vertices) == 4
+    assert read_obj_records(path, "").vertices is None  # counting only
+    with pytest.raises(PdtError, match="an l element indexes a vertex out of range"):
+        read_obj_records(path, "vl")
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\nl 1 2 3 1\nv 1 1 1\nl -1 -2\n")
+    rec = read_obj_records(path, "vl")
+    assert [idx.tolist() for idx in rec.lines] == [[0, 1, 2, 0], [3, 2]]
+    with pytest.raises(PdtError, match="cannot be parsed as OBJ"):
+        read_obj_records(path, "vf")
+    path.write_bytes(b"# caf\xe9\nv 0 0 0\nl 1\n")
+    assert read_obj_records(path, "vl").counts["l"] == 1  # comments in any encoding
+    with pytest.raises(PdtError, match="not a text OBJ file"):
+        read_obj_records(path, "vl", strict_text=True)
+
+
+def test_ply_header_is_read_whole(tmp_path):
+    """The one PLY header parser reads the whole header, however long its comments."""
+    from pdt.geometry.io import read_ply_header
+
+    path = tmp_path / "long.ply"
+    path.write_text("ply\nformat ascii 1.0\ncomment " + "x" * 70000 + "\nelement vertex 1\nproperty float x\n"
+                    "property float y\nproperty float z\nelement face 0\nproperty list uchar int vertex_indices\n"
+                    "end_header\n1 2 3\n")
+    fmt, elements, body = read_ply_header(path)
+    assert fmt == "ascii" and [(name, count) for name, count, _ in elements] == [("vertex", 1), ("face", 0)]
+    assert body == b"1 2 3\n" and load_mesh(path).vertices.tolist() == [[1, 2, 3]]
+    with pytest.raises(PdtError, match="list properties on face"):
+        read_ply_header(path, allow_lists=False)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pdt.errors import PdtError
-from pdt.geometry.io import _PLY_TYPES, _parse_ply_header, atomic_write, read_input_bytes
+from pdt.geometry.io import PLY_TYPES, atomic_write, read_input_bytes, read_obj_records, read_ply_header
 from pdt.lines.polylines import Polyline
 
 POLYLINE_SUFFIXES = (".obj", ".ply", ".json")
@@ -130,58 +130,33 @@ def read_polylines(path: str | os.PathLike) -> list[Polyline]:
     suffix = path.suffix.lower()
     if suffix not in POLYLINE_SUFFIXES:
         raise PdtError(f"{path}: cannot read polylines from {suffix or 'a file without a suffix'}; use one of {', '.join(POLYLINE_SUFFIXES)}")
-    data = read_input_bytes(path)
     if suffix == ".obj":
-        lines = _read_obj(path, data)
+        lines = _read_obj(path)
     elif suffix == ".ply":
-        lines = _read_ply(path, data)
+        lines = _read_ply(path)
     else:
-        lines = _read_json(path, data)
+        lines = _read_json(path, read_input_bytes(path))
     for i, line in enumerate(lines):
         if not np.isfinite(line.points).all():
             raise PdtError(f"{path}: polyline {i} has NaN or infinite coordinates")
     return lines
 
 
-def _read_obj(path: Path, data: bytes) -> list[Polyline]:
-    vertices: list[list[float]] = []
-    elements: list[list[int]] = []
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError:
-        raise PdtError(f"{path}: not a text OBJ file") from None
-    for number, raw in enumerate(text.splitlines(), 1):
-        words = raw.split()
-        if not words:
-            continue
-        try:
-            if words[0] == "v":
-                vertices.append([float(w) for w in words[1:4]])
-                if len(vertices[-1]) != 3:
-                    raise ValueError("a vertex needs 3 coordinates")
-            elif words[0] == "l":
-                idx = []
-                for w in words[1:]:
-                    i = int(w.split("/")[0])
-                    idx.append(i - 1 if i > 0 else len(vertices) + i)
-                if not idx:
-                    raise ValueError("an l element needs at least one index")
-                elements.append(idx)
-        except ValueError as exc:
-            raise PdtError(f"{path}: line {number}: cannot parse {raw.strip()!r} ({exc})") from None
-    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+def _read_obj(path: Path) -> list[Polyline]:
+    """The `l` records of an OBJ file (pdt's OBJ reader, `read_obj_records`; `f` records are not
+    read); an element that ends on its first index is a closed polyline."""
+    records = read_obj_records(path, "vl", strict_text=True)
+    v = records.vertices
     lines = []
-    for idx in elements:
-        if min(idx) < 0 or max(idx) >= len(v):
-            raise PdtError(f"{path}: an l element indexes a vertex out of range ({len(v)} vertices)")
+    for idx in records.lines:
         closed = len(idx) >= 2 and idx[0] == idx[-1]
         lines.append(Polyline(v[idx[:-1] if closed else idx], closed))
     return lines
 
 
-def _read_ply(path: Path, data: bytes) -> list[Polyline]:
-    fmt, elements, body = _parse_ply_header(path, data, allow_lists=False)
-    elements = [(name, count, [(p, _PLY_TYPES[t]) for p, t in props]) for name, count, props in elements]
+def _read_ply(path: Path) -> list[Polyline]:
+    fmt, elements, body = read_ply_header(path, allow_lists=False)
+    elements = [(name, count, [(p, PLY_TYPES[t]) for p, t in props]) for name, count, props in elements]
     tables = {}
     offset = 0
     rows = body.decode("ascii", errors="replace").split("\n") if fmt == "ascii" else None

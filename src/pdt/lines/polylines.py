@@ -39,12 +39,12 @@ thicker than about the radius (a tube, not a line) gives parallel strands; avera
 `dedupe_radius` near the tube width, or pass a larger `radius`. Points collapsed into tight clumps
 make `line_spacing` too small: dedupe them first (`dedupe_radius`) or pass `radius`.
 
-Polyline files (OBJ, PLY, JSON) are read and written by `pdt.lines.polyline_io`.
+Steps 3 to 5 (the graph work) are in `pdt.lines.graph`. Polyline files (OBJ, PLY, JSON) are read and
+written by `pdt.lines.polyline_io`.
 """
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +54,7 @@ from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
 from pdt.geometry.checks import as_points
+from pdt.lines.graph import close_loops, decompose, prune_spurs, smooth_path
 
 RADIUS_FACTOR = 6.0  # default radius = RADIUS_FACTOR x line_spacing(points)
 # defaults relative to the radius (see extract_polylines)
@@ -214,14 +215,14 @@ def extract_polylines(
             adj[a].add(b)
             adj[b].add(a)
     alive = np.ones(n, dtype=bool)
-    _prune(adj, alive, p, spur_length)
+    prune_spurs(adj, alive, p, spur_length)
     if close_tol > 0:
-        if _close_loops(adj, alive, p, tree, close_tol, max(2 * spur_length, 3 * close_tol)):
-            _prune(adj, alive, p, spur_length)
+        if close_loops(adj, alive, p, tree, close_tol, max(2 * spur_length, 3 * close_tol)):
+            prune_spurs(adj, alive, p, spur_length)
 
     polylines = []
-    for path, closed, anchored in _decompose(adj, alive):
-        q = _smooth(p[path], closed, anchored, smooth)
+    for path, closed, anchored in decompose(adj, alive):
+        q = smooth_path(p[path], closed, anchored, smooth)
         if spacing is not None:
             q = resample_polyline(q, closed, spacing)
         line = Polyline(q, closed)
@@ -244,144 +245,6 @@ def line_spacing(points: np.ndarray, k: int = 8) -> float:
     k = max(1, min(int(k), len(p) - 1))
     d, _ = cKDTree(p).query(p, k=k + 1)
     return float(np.median(d[:, k]) / max(1.0, k / 2))
-
-
-def _dist(p: np.ndarray, a: int, b: int) -> float:
-    return float(np.linalg.norm(p[a] - p[b]))
-
-
-def _remove(adj: list[set[int]], alive: np.ndarray, node: int) -> None:
-    for nb in adj[node]:
-        adj[nb].discard(node)
-    adj[node].clear()
-    alive[node] = False
-
-
-def _prune(adj: list[set[int]], alive: np.ndarray, p: np.ndarray, spur_length: float) -> None:
-    """Remove leaf branches shorter than spur_length, keeping >= 2 branches at every junction."""
-    while True:
-        branches: dict[int, list[tuple[float, list[int]]]] = {}
-        for leaf in np.flatnonzero(alive).tolist():
-            if len(adj[leaf]) != 1:
-                continue
-            nodes, prev, cur = [leaf], leaf, next(iter(adj[leaf]))
-            length = _dist(p, leaf, cur)
-            while len(adj[cur]) == 2:
-                a, b = adj[cur]
-                nxt = b if a == prev else a
-                nodes.append(cur)
-                length += _dist(p, cur, nxt)
-                prev, cur = cur, nxt
-            if len(adj[cur]) >= 3:  # a junction; otherwise a lone path, never pruned
-                branches.setdefault(cur, []).append((length, nodes))
-        removed = False
-        for junction, found in branches.items():
-            found.sort(key=lambda item: item[0])
-            degree = len(adj[junction])
-            for length, nodes in found:
-                if length >= spur_length or degree <= 2:
-                    break
-                for node in nodes:
-                    _remove(adj, alive, node)
-                degree -= 1
-                removed = True
-        if not removed:
-            return
-
-
-def _within_geodesic(adj: list[set[int]], p: np.ndarray, source: int, limit: float) -> set[int]:
-    """Nodes whose graph distance from `source` is below `limit` (bounded Dijkstra)."""
-    best = {source: 0.0}
-    heap = [(0.0, source)]
-    done: set[int] = set()
-    while heap:
-        d, u = heapq.heappop(heap)
-        if u in done:
-            continue
-        done.add(u)
-        for v in adj[u]:
-            dv = d + _dist(p, u, v)
-            if dv < limit and dv < best.get(v, np.inf):
-                best[v] = dv
-                heapq.heappush(heap, (dv, v))
-    return done
-
-
-def _close_loops(adj, alive, p, tree: cKDTree, close_tol: float, min_geodesic: float) -> bool:
-    """Join each leaf to its nearest live point within close_tol that is far along the graph."""
-    added = False
-    for leaf in np.flatnonzero(alive).tolist():
-        if len(adj[leaf]) != 1:
-            continue
-        near = [v for v in tree.query_ball_point(p[leaf], close_tol) if alive[v] and v != leaf and v not in adj[leaf]]
-        if not near:
-            continue
-        close = _within_geodesic(adj, p, leaf, min_geodesic)
-        far = [v for v in near if v not in close]
-        if far:
-            v = min(far, key=lambda v: (_dist(p, leaf, v), v))
-            adj[leaf].add(v)
-            adj[v].add(leaf)
-            added = True
-    return added
-
-
-def _decompose(adj: list[set[int]], alive: np.ndarray) -> list[tuple[list[int], bool, bool]]:
-    """Cut the graph into (path, closed, anchored) between endpoints/junctions, plus pure cycles.
-
-    anchored: a closed path that starts at a junction (its first point must stay fixed)."""
-    degree = np.array([len(a) for a in adj])
-    used: set[tuple[int, int]] = set()
-    out = []
-
-    def walk(start: int, first: int) -> list[int]:
-        path, prev, cur = [start], start, first
-        used.add((min(start, first), max(start, first)))
-        while degree[cur] == 2 and cur != start:
-            a, b = adj[cur]
-            nxt = b if a == prev else a
-            path.append(cur)
-            used.add((min(cur, nxt), max(cur, nxt)))
-            prev, cur = cur, nxt
-        path.append(cur)
-        return path
-
-    live = np.flatnonzero(alive).tolist()
-    for s in live:
-        if degree[s] == 2:
-            continue
-        if degree[s] == 0:
-            out.append(([s], False, False))
-            continue
-        for nb in sorted(adj[s]):
-            if (min(s, nb), max(s, nb)) in used:
-                continue
-            path = walk(s, nb)
-            if path[-1] == s:
-                out.append((path[:-1], True, True))
-            else:
-                out.append((path, False, False))
-    for s in live:  # what is left are components where every node has degree 2: pure cycles
-        if degree[s] != 2 or any((min(s, v), max(s, v)) in used for v in adj[s]):
-            continue
-        path = walk(s, min(adj[s]))
-        out.append((path[:-1], True, False))
-    return out
-
-
-def _smooth(q: np.ndarray, closed: bool, anchored: bool, passes: int) -> np.ndarray:
-    q = q.copy()
-    if len(q) < 3:
-        return q
-    for _ in range(passes):
-        if closed:
-            new = 0.25 * np.roll(q, 1, axis=0) + 0.5 * q + 0.25 * np.roll(q, -1, axis=0)
-            if anchored:
-                new[0] = q[0]
-            q = new
-        else:
-            q[1:-1] = 0.25 * q[:-2] + 0.5 * q[1:-1] + 0.25 * q[2:]
-    return q
 
 
 def resample_polyline(points: np.ndarray, closed: bool, spacing: float) -> np.ndarray:
