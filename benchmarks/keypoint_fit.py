@@ -40,6 +40,7 @@ import pdt  # noqa: E402
 from pdt.data.artist import find_meshes, load_artist_mesh  # noqa: E402
 from pdt.data.artist_procedural import artist_shapes  # noqa: E402
 from pdt.data.dataset import ShapeDataset  # noqa: E402
+from pdt.diffusion.precond import eps_model  # noqa: E402
 from pdt.evaluation.metrics import keypoint_recovery  # noqa: E402
 from pdt.geometry.clustering import cluster  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
@@ -88,10 +89,11 @@ def fit(model, shape, steps: int, tol: float, seed: int, min_clusters=(), by_cor
             out.update({f"x0_err_t{t}": err for t in T_PROBES})
             return out
         f_ref = model.denoiser.encode(ref, nrm)
+        eps = eps_model(model.denoiser, model.diffusion, model.config)  # the head as eps (model.output)
         for t in T_PROBES:
             tt = torch.tensor([t])
             x_t = model.diffusion.q_sample(x0, tt, torch.randn(x0.shape, generator=g))
-            x0_hat = model.diffusion.predict_x0(x_t, tt, model.denoiser(x_t, tt, f_ref=f_ref, ref=ref))
+            x0_hat = model.diffusion.predict_x0(x_t, tt, eps(x_t, tt, f_ref=f_ref, ref=ref))
             out[f"x0_err_t{t}"] = float(((x0_hat - x0).norm(dim=-1) / s).median())
     return out
 

@@ -42,20 +42,33 @@ def test_overrides():
     ("diffusion.schedule=cosine", "diffusion.schedule must be one of"),
     ("diffusion.timesteps=10", "no geometric schedule"),
     ("data.rotate_up=1", "must be true or false"),
-    ("model.output=x0", "model.output must be one of eps, ref-offset, ref-precond"),
+    ("model.output=x0", "model.output must be one of eps, ref-precond"),
+    ("model.output=ref-offset", "model.output=ref-offset was removed"),
     ("train.loss_weighting=precond", "needs model.output=ref-precond"),
-    ("model.attention_bias=rope", "model.attention_bias must be none, distance, cross or surface"),
-    ("model.distance_max=0", "model.distance_max must be > 0"),
-    ("train.input_perturbation=-0.1", "train.input_perturbation must be >= 0"),
 ])
 def test_validation_messages(override, message):
     with pytest.raises(PdtError, match=message):
         load_config("tiny", [override])
 
 
-def test_architecture_options_need_the_diffusion_denoiser():
-    with pytest.raises(PdtError, match="not to model.kind=regression"):
-        load_config("tiny", ["model.kind=regression", "model.attention_bias=distance"])
+@pytest.mark.parametrize("section,key,default,other", [
+    ("model", "attention_bias", "none", "distance"), ("model", "distance_max", 1000.0, 50.0),
+    ("model", "attention_offsets", False, True), ("model", "pos_gate", False, True),
+    ("model", "encoder_depth", 0, 2), ("model", "local_normals", 0, 16), ("train", "input_perturbation", 0.0, 0.1)])
+def test_removed_keys_at_their_default_are_dropped_and_otherwise_refused(section, key, default, other):
+    """The probes removed after git tag probes-last: a stored config (an older checkpoint's) carrying
+    one at its default loads as if it were absent; any other value is a PdtError naming the key."""
+    base = load_config("tiny")
+    d = base.to_dict()
+    assert key not in d[section]
+    d[section][key] = default
+    assert Config.from_dict(d) == base
+    assert load_config("tiny", [f"{section}.{key}={json.dumps(default)}"]) == base
+    d[section][key] = other
+    with pytest.raises(PdtError, match=rf"{section}\.{key}=.* was removed .*probes-last"):
+        Config.from_dict(d)
+    with pytest.raises(PdtError, match=rf"{section}\.{key}"):
+        load_config("tiny", [f"{section}.{key}={json.dumps(other)}"])
 
 
 def test_config_file(tmp_path):

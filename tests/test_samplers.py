@@ -118,24 +118,3 @@ def test_loss_weightings():
     assert abs(float(wp[0]) - 1.0) < 1e-3 and float(wp[3]) > 1e4
     with pytest.raises(ValueError, match="weighting"):
         d.loss(zero, x0, t, noise, weighting="snr")
-
-
-def test_input_perturbation_builds_x_t_from_perturbed_noise_and_keeps_the_target():
-    """Input perturbation: x_t = sqrt(abar) x0 + sqrt(1 - abar) (eps + xi), target still eps. An
-    eps_fn that reads the noise exactly off x_t then misses by xi, so its loss is mean(xi^2)."""
-    d = Diffusion(get_schedule("exponential", 1000))
-    torch.manual_seed(0)
-    x0, noise = torch.randn(4, 64, 3), torch.randn(4, 64, 3)
-    xi = 0.2 * torch.randn(4, 64, 3)
-    t = torch.tensor([10, 300, 700, 999])
-    seen = []
-
-    def exact(x_t, tt):  # the noise that built x_t, read back from the true x0
-        seen.append(x_t)
-        return (x_t - d._at(np.sqrt(d.alpha_bar), tt, x0) * x0) / d._at(np.sqrt(1 - d.alpha_bar), tt, x0)
-
-    assert float(d.loss(exact, x0, t, noise)) < 1e-8
-    got = d.loss(exact, x0, t, noise, perturbation=xi)
-    assert torch.allclose(got, (xi ** 2).mean(), rtol=1e-3)
-    assert torch.allclose(seen[-1], d.q_sample(x0, t, noise + xi))
-

@@ -105,5 +105,33 @@ def test_posterior_closed_form():
         assert torch.allclose(mean, eps_form, atol=1e-10)
         assert var.flatten()[0].item() == pytest.approx(d.betas[ti] * (1 - d.alpha_bar[ti - 1]) / (1 - ab))
         assert torch.allclose(d.predict_x0(x_t, t, eps), x0, atol=1e-8)
+        assert torch.allclose(d.predict_eps(x_t, t, x0), eps, atol=1e-8)
+        mean_eps, std = d.posterior_eps(x_t, t, eps)  # the same posterior, written in eps
+        assert torch.allclose(mean_eps, mean, atol=1e-10) and torch.allclose(std**2, var, rtol=1e-12)
     # at t index 0 the posterior variance is zero
     assert d.posterior_var[0] == 0.0
+
+
+@pytest.mark.parametrize("name", sorted(SCHEDULES))
+def test_respaced_diffusion_keeps_alpha_bar_and_its_posterior(name):
+    """Diffusion.respaced(steps): step k has alpha_bar[steps[k]] exactly and alpha_k =
+    alpha_bar[steps[k]] / alpha_bar[steps[k-1]]; on all the steps it is the process itself; its
+    posterior is q(x_{s} | x_t, x0) between consecutive chosen steps s < t (the Gaussian algebra
+    done directly: mean and variance of x_s given x_t and x0 under the forward process)."""
+    d = Diffusion(get_schedule(name, 1000))
+    steps = np.array([0, 3, 10, 200, 640, 999])
+    r = d.respaced(steps)
+    assert r.T == 6 and np.array_equal(r.alpha_bar, d.alpha_bar[steps])
+    assert np.array_equal(r.alphas[1:], d.alpha_bar[steps[1:]] / d.alpha_bar[steps[:-1]])
+    full = d.respaced(np.arange(1000))
+    assert np.array_equal(full.alpha_bar, d.alpha_bar)
+    assert np.allclose(full.posterior_var, d.posterior_var, rtol=1e-9, atol=0)
+    x0 = torch.randn(1, 4, 3, dtype=torch.float64)
+    x_t = torch.randn_like(x0)
+    for k in (1, 3, 5):
+        a_t, a_s = d.alpha_bar[steps[k]], d.alpha_bar[steps[k - 1]]
+        alpha = a_t / a_s  # x_t = sqrt(alpha) x_s + sqrt(1 - alpha) z, x_s = sqrt(a_s) x0 + sqrt(1 - a_s) z'
+        var = (1 - alpha) * (1 - a_s) / (1 - a_t)
+        mean_want = (math.sqrt(a_s) * (1 - alpha) * x0 + math.sqrt(alpha) * (1 - a_s) * x_t) / (1 - a_t)
+        mean, v = r.posterior(x0, x_t, torch.tensor([k]))
+        assert torch.allclose(mean, mean_want, atol=1e-12) and float(v.flatten()[0]) == pytest.approx(var, rel=1e-12)

@@ -47,27 +47,6 @@ def test_exact_resume(tmp_path):
     assert [r["step"] for r in lines] == [2, 4, 6] and all(r["loss"] > 0 and r["points_per_s"] > 0 for r in lines)
 
 
-def test_input_perturbation_reaches_the_loss(tmp_path):
-    """train.input_perturbation: the trainer hands the loss gamma * xi (drawn after t and noise from the
-    step's generator), so the weights differ from a run without it, which stays as it was."""
-    base = Trainer(load_config("tiny", SMALL + ["train.steps=2"]), tmp_path / "a", progress=False)
-    seen = []
-    loss = base.diffusion.loss
-    base.diffusion.loss = lambda *a, **k: (seen.append(k.get("perturbation")), loss(*a, **k))[1]
-    base.fit()
-    assert seen == [None, None]
-    pert = Trainer(load_config("tiny", SMALL + ["train.steps=2", "train.input_perturbation=0.1"]), tmp_path / "b",
-                   progress=False)
-    loss = pert.diffusion.loss
-    pert.diffusion.loss = lambda *a, **k: (seen.append(k.get("perturbation")), loss(*a, **k))[1]
-    pert.fit()
-    xi = seen[2]
-    assert xi is not None and xi.shape == (2, 64, 3) and 0.05 < float(xi.std()) < 0.15
-    assert not torch.equal(seen[2], seen[3]), "a fresh perturbation every step"
-    a, b = _params(base.model), _params(pert.model)
-    assert any(not torch.equal(a[k], b[k]) for k in a)
-
-
 def test_lr_warmup_and_decay(tmp_path):
     """Linear warm-up over 3 steps, constant, then a linear cool-down over the last 4 of 10 steps."""
     cfg = load_config("tiny", SMALL + ["train.steps=10", "train.decay_steps=4", "train.lr=1e-3", "train.log_every=1"])
@@ -82,7 +61,7 @@ def test_lr_warmup_and_decay(tmp_path):
         load_config("tiny", ["train.steps=10", "train.decay_steps=11"])
 
 
-@pytest.mark.parametrize("output", ["eps", "ref-offset"])
+@pytest.mark.parametrize("output", ["eps", "ref-precond"])
 def test_checkpoint_round_trip(tmp_path, output):
     cfg = load_config("tiny", SMALL + ["train.steps=2", f"model.output={output}"])
     t = Trainer(cfg, tmp_path, progress=False)
@@ -94,13 +73,13 @@ def test_checkpoint_round_trip(tmp_path, output):
     ema = api.load(path)
     assert all(torch.equal(v, t.ema.state_dict()[k]) for k, v in ema.denoiser.state_dict().items())
     assert model.config == cfg and ema.step == 2
-    # the reloaded network computes what the trained one does (ref-offset: schedule rebuilt from config)
+    # the reloaded network computes what the trained one does
     ref = torch.rand(1, 64, 3) - 0.5
     nrm = torch.nn.functional.normalize(torch.randn(1, 64, 3), dim=-1)
     x_t, tt = torch.randn(1, 64, 3), torch.tensor([500])
     with torch.no_grad():
         assert torch.allclose(model.denoiser(x_t, tt, ref=ref, normals=nrm), t.model(x_t, tt, ref=ref, normals=nrm))
-    # and it samples through the public API (ref-offset / ref-precond need the reference points there)
+    # and it samples through the public API (ref-precond needs the reference points there)
     shape = procedural_shapes(1, seed=3)[0]
     res = api.sample(ema, Mesh(shape.vertices, shape.faces), steps=4, num_points=64)
     assert res.points.shape == (64, 3) and np.isfinite(res.points).all()

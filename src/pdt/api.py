@@ -13,6 +13,7 @@ from pdt.checkpoint import load_checkpoint, load_weights, split_prefix
 from pdt.config import Config, load_config
 from pdt.diffusion.ddpm import Diffusion
 from pdt.diffusion.guidance import InwardGuidance, SurfaceGuidance
+from pdt.diffusion.precond import eps_model
 from pdt.diffusion.samplers import respaced_steps, sample as run_sampler
 from pdt.errors import PdtError
 from pdt.geometry.clustering import cluster
@@ -193,7 +194,8 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     n_steps = steps if steps else (sc.steps or None)
     total = len(respaced_steps(model.diffusion.T, n_steps))
     bar = tqdm(total=total, desc="sample", disable=not progress, dynamic_ncols=True)
-    result = run_sampler(lambda x, t: net(x, t, f_ref=f_ref, ref=ref_t), x_T, model.diffusion, steps=n_steps,
+    eps = eps_model(net, model.diffusion, model.config)
+    result = run_sampler(lambda x, t: eps(x, t, f_ref=f_ref, ref=ref_t), x_T, model.diffusion, steps=n_steps,
                          method=sampler or sc.sampler, guidance=guidance, generator=gen,
                          callback=lambda *a: (bar.update(1), callback(*a) if callback else None),
                          record_every=trajectory_every)

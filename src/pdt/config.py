@@ -16,7 +16,17 @@ from typing import Any
 from pdt.errors import PdtError
 
 
-OUTPUTS = ("eps", "ref-offset", "ref-precond")
+OUTPUTS = ("eps", "ref-precond")
+
+# Keys of probes that did not help, removed after the commit tagged `probes-last` (their story and
+# numbers: docs/experiments/). A stored config (an older checkpoint) may still carry them at their
+# default value, which is accepted and dropped; any other value describes a model this code cannot
+# build, and is refused with the key's name. model.output=ref-offset went the same way.
+REMOVED_KEYS = {
+    "model": {"attention_bias": "none", "distance_max": 1000.0, "attention_offsets": False, "pos_gate": False,
+              "encoder_depth": 0, "local_normals": 0},
+    "train": {"input_perturbation": 0.0},
+}
 
 
 @dataclass
@@ -32,56 +42,20 @@ class ModelConfig:
     # diffusion: the PDT denoiser; regression: the paper's feed-forward baseline (PVCNN + per-point
     # MLP regressing F(p) directly; depth = number of residual MLP blocks)
     kind: str = "diffusion"
-    # What the diffusion denoiser's head predicts. eps: the noise (the paper). ref-offset: the
-    # offset from the token's reference point to x0; ref-precond: EDM's preconditioning around the
-    # reference point. Both are turned into the equivalent noise in closed form, so the loss,
-    # samplers and SGA see an ordinary eps-prediction network (see models/denoiser.py, README).
+    # What the diffusion denoiser's head predicts. eps: the noise (the paper). ref-precond: EDM's
+    # preconditioning around the reference point, turned into the equivalent noise in closed form
+    # outside the network (diffusion/precond.py), so the loss, samplers and SGA see an ordinary
+    # eps-prediction model.
     output: str = "eps"
     # ref-precond: the prior spread of x0 around scale * ref, per coordinate, in the diffusion frame
     sigma_data: float = 0.15
-    # Attention bias from the reference points' geometry (not in the paper). none: plain attention
-    # (the paper). distance: each head adds -lambda_h |r_i - r_j|^2 to its attention logits, with a
-    # learnable lambda_h >= 0 per head (initialised from 0, a global head, to distance_max), so that
-    # heads can gather features from a neighbourhood of the token's reference point on the surface.
-    # cross: -lambda_h |p_i - r_j|^2, p_i the token's current estimate of x0 with no network (the
-    # posterior mean under x0 ~ N(r_i, sigma_data^2): r_i at high noise, x_t / sqrt(alpha_bar) at low),
-    # so that heads can read the surface near where the point is now. surface: the same bias, with
-    # keys and values taken from F_ref alone (attention to the reference surface, not to the other
-    # tokens), so that no head can average its neighbours' noisy x_t.
-    attention_bias: str = "none"
-    distance_max: float = 1000.0  # the largest initial lambda (unit-box frame): a radius of ~0.03
-    # With an attention_bias: every head of the DiT blocks also returns the offset from the query
-    # position to the attention-weighted mean of the reference points it attended to, and a linear
-    # map of these offsets joins the block's output (not in the paper; see models/dit.py Attention).
-    attention_offsets: bool = False
-    # Gate the positional embedding by the timestep (not in the paper): F_in = F_ref + (1 + g(t)) F_pos
-    # with g a zero-initialised linear map of the timestep embedding, so that at high noise, where x_t
-    # says nothing, the network can turn down the noise F_pos adds to every token.
-    pos_gate: bool = False
-    # Transformer blocks over the reference points' PVCNN features before F_pos is added (not in the
-    # paper): self-attention with the distance bias above (distance_max), so that tokens gather fine
-    # local geometry from their neighbours on the surface. It sees only the reference points, never
-    # x_t, and is computed once per shape when sampling. 0: the paper's F_ref = PVCNN(P_ref).
-    encoder_depth: int = 0
-    # Extra PVCNN input channels (not in the paper): the eigenvalues of the second moment of the
-    # normals of each reference point's local_normals nearest reference points (a corner detector at
-    # the sampling density; models/pvcnn.py normal_spread). 0: the paper's inputs (points, normals).
-    local_normals: int = 0
 
     def validate(self) -> None:
         _check(self.kind in ("diffusion", "regression"), f"model.kind must be diffusion or regression; got {self.kind!r}")
+        _check(self.output != "ref-offset", "model.output=ref-offset was removed (a probe that did not help; "
+               "git tag probes-last, docs/experiments/)")
         _check(self.output in OUTPUTS, f"model.output must be one of {', '.join(OUTPUTS)}; got {self.output!r}")
         _check(self.sigma_data > 0, "model.sigma_data must be > 0")
-        _check(self.attention_bias in ("none", "distance", "cross", "surface"),
-               f"model.attention_bias must be none, distance, cross or surface; got {self.attention_bias!r}")
-        _check(self.distance_max > 0, "model.distance_max must be > 0")
-        _check(not self.attention_offsets or self.attention_bias != "none",
-               "model.attention_offsets needs model.attention_bias (distance, cross or surface)")
-        _check(self.encoder_depth >= 0, "model.encoder_depth must be >= 0")
-        _check(self.local_normals >= 0, "model.local_normals must be >= 0")
-        _check(self.local_normals == 0 or self.use_normals, "model.local_normals needs model.use_normals=true")
-        _check(self.kind == "diffusion" or (self.attention_bias == "none" and not self.pos_gate),
-               "model.attention_bias and model.pos_gate apply to the diffusion denoiser, not to model.kind=regression")
         _check(self.width > 0 and self.depth > 0 and self.heads > 0, "model.width/depth/heads must be > 0")
         _check(self.width % self.heads == 0, f"model.width ({self.width}) must be divisible by model.heads ({self.heads})")
         _check(self.mlp_ratio > 0, "model.mlp_ratio must be > 0")
@@ -194,16 +168,12 @@ class TrainConfig:
     # model.output=ref-precond: every step's head target gets the same weight, as in EDM)
     loss_weighting: str = "uniform"
     snr_gamma: float = 5.0  # the cap of min-snr weighting
-    # Input perturbation (Ning et al. 2023; not in the paper): build x_t from eps + gamma xi, xi ~ N(0, I),
-    # while the target stays eps, against exposure bias in sampling. 0: off (the paper).
-    input_perturbation: float = 0.0
 
     def validate(self) -> None:
         _check(self.steps >= 1, "train.steps must be >= 1")
         _check(self.loss_weighting in ("uniform", "min-snr", "precond"),
                "train.loss_weighting must be uniform, min-snr or precond")
         _check(self.snr_gamma > 0, "train.snr_gamma must be > 0")
-        _check(self.input_perturbation >= 0, "train.input_perturbation must be >= 0")
         _check(self.batch_size >= 1, "train.batch_size must be >= 1")
         _check(self.lr > 0, "train.lr must be > 0")
         _check(0 <= self.ema_decay < 1, "train.ema_decay must be in [0, 1)")
@@ -292,7 +262,7 @@ class Config:
             if len(parts) != 2 or parts[0] not in _SECTIONS:
                 raise PdtError(f"override key {key!r} must be one of {sorted(_SECTIONS)} followed by .key")
             section, name = parts
-            if name not in d[section]:
+            if name not in d[section] and name not in REMOVED_KEYS.get(section, {}):
                 raise PdtError(f"unknown config key {key!r}; known: {sorted(d[section])}")
             try:
                 value = json.loads(raw)
@@ -315,6 +285,7 @@ def _build_section(cls: type, values: Any, name: str) -> Any:
     if not isinstance(values, dict):
         raise PdtError(f"invalid config: section {name!r} must be an object")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = _drop_removed(values, name)
     unknown = set(values) - set(fields)
     _check(not unknown, f"unknown key(s) in {name}: {sorted(unknown)}")
     out = {}
@@ -322,6 +293,18 @@ def _build_section(cls: type, values: Any, name: str) -> Any:
         default = getattr(cls(), key)
         out[key] = _coerce(value, default, f"{name}.{key}")
     return cls(**out)
+
+
+def _drop_removed(values: dict[str, Any], section: str) -> dict[str, Any]:
+    """`values` without the REMOVED_KEYS of `section`, each of which must hold its default value."""
+    removed = REMOVED_KEYS.get(section, {})
+    for key in sorted(set(values) & set(removed)):
+        value, default = values[key], removed[key]
+        _check(value == default and isinstance(value, bool) == isinstance(default, bool),
+               f"{section}.{key}={json.dumps(value)} is no longer supported: {section}.{key} was removed (a probe "
+               f"that did not help; git tag probes-last, docs/experiments/); only its default "
+               f"{json.dumps(default)} is accepted")
+    return {k: v for k, v in values.items() if k not in removed}
 
 
 def _coerce(value: Any, default: Any, key: str) -> Any:

@@ -33,6 +33,7 @@ from pdt.data.artist import find_meshes, preprocess, split_by_file
 from pdt.data.artist_procedural import artist_shapes
 from pdt.data.procedural import procedural_shapes
 from pdt.diffusion.ddpm import Diffusion
+from pdt.diffusion.precond import eps_model
 from pdt.diffusion.schedules import get_schedule
 from pdt.errors import PdtError
 from pdt.geometry.io import remove_stale_temporaries
@@ -147,7 +148,7 @@ def build_model(cfg: Config) -> torch.nn.Module:
     """The network named by cfg.model.kind: the PDT denoiser or the feed-forward regression baseline."""
     if cfg.model.kind == "regression":
         return Regressor(cfg.model)
-    return Denoiser(cfg.model, build_diffusion(cfg).alpha_bar, cfg.diffusion.scale)
+    return Denoiser(cfg.model)  # the bare network: diffusion.precond.eps_model turns its head into eps
 
 
 def build_diffusion(cfg: Config) -> Diffusion:
@@ -215,9 +216,6 @@ class Trainer:
         g = torch.Generator().manual_seed(_mix(tc.seed, self.step, self.rank))
         t = torch.randint(0, self.diffusion.T, (x0.shape[0],), generator=g).to(self.device)
         noise = torch.randn(x0.shape, generator=g).to(self.device)
-        perturbation = None
-        if tc.input_perturbation > 0:  # drawn after t and noise, so that runs without it are unchanged
-            perturbation = (tc.input_perturbation * torch.randn(x0.shape, generator=g)).to(self.device)
         for group in self.opt.param_groups:
             group["lr"] = self.lr_at(self.step)
         autocast = (torch.autocast(self.device.type, dtype=torch.bfloat16)
@@ -226,9 +224,10 @@ class Trainer:
             if self.cfg.model.kind == "regression":  # the feed-forward baseline: F(p) directly, same MSE
                 loss = torch.nn.functional.mse_loss(self.net(ref, normals).float(), x0)
             else:
-                loss = self.diffusion.loss(lambda x_t, tt: self.net(x_t, tt, ref=ref, normals=normals), x0, t, noise,
+                eps = eps_model(self.net, self.diffusion, self.cfg)  # the head as eps (model.output)
+                loss = self.diffusion.loss(lambda x_t, tt: eps(x_t, tt, ref=ref, normals=normals), x0, t, noise,
                                            weighting=tc.loss_weighting, snr_gamma=tc.snr_gamma,
-                                           sigma_data=self.cfg.model.sigma_data, perturbation=perturbation)
+                                           sigma_data=self.cfg.model.sigma_data)
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if tc.grad_clip > 0:

@@ -66,8 +66,8 @@ def sample(eps_fn: EpsFn, x_T: torch.Tensor, diffusion: Diffusion, *, steps: int
     if method not in SAMPLERS:
         raise ValueError(f"unknown sampler {method!r}; use {', '.join(SAMPLERS)}")
     ts = respaced_steps(diffusion.T, steps)
-    ab = diffusion.alpha_bar[ts]
-    ab_prev = np.concatenate([[1.0], ab[:-1]])
+    rd = diffusion.respaced(ts)  # its step i is the original step ts[i]
+    ab, ab_prev = rd.alpha_bar, rd.alpha_bar_prev
     x = x_T
     result = SampleResult(x0=x_T)
     b = x.shape[0]
@@ -75,27 +75,26 @@ def sample(eps_fn: EpsFn, x_T: torch.Tensor, diffusion: Diffusion, *, steps: int
     for k, i in enumerate(range(len(ts) - 1, -1, -1)):
         t = int(ts[i])
         tt = torch.full((b,), t, dtype=torch.long, device=x.device)
+        ti = torch.full((b,), i, dtype=torch.long, device=x.device)
         a_t, a_prev = float(ab[i]), float(ab_prev[i])
         guided = guidance is not None and guidance.rho > 0 and guidance.active(t)
         if guided and guidance.exact:
             x_in = x.detach().requires_grad_(True)
             with torch.enable_grad():
                 eps = eps_fn(x_in, tt).to(x.dtype)
-                x0_hat = (x_in - (1 - a_t) ** 0.5 * eps) / a_t**0.5
+                x0_hat = rd.predict_x0(x_in, ti, eps)
                 grad = torch.autograd.grad(x0_hat, x_in, grad_outputs=guidance.grad_x0(x0_hat.detach()))[0]
             eps, x0_hat = eps.detach(), x0_hat.detach()
         else:
             with torch.no_grad():
                 eps = eps_fn(x, tt).to(x.dtype)
-            x0_hat = (x - (1 - a_t) ** 0.5 * eps) / a_t**0.5
+            x0_hat = rd.predict_x0(x, ti, eps)
             grad = guidance.grad_x0(x0_hat) / a_t**0.5 if guided else None
         if method == "ddpm":
-            alpha = a_t / a_prev  # respaced alpha; beta = 1 - alpha
-            mean = (x - (1 - alpha) / (1 - a_t) ** 0.5 * eps) / alpha**0.5
+            mean, std = rd.posterior_eps(x, ti, eps)  # the posterior at x0_hat, fixed ("small") variance
             if i > 0:
-                var = (1 - alpha) * (1 - a_prev) / (1 - a_t)  # posterior variance (fixed, "small")
                 noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
-                x_next = mean + var**0.5 * noise
+                x_next = mean + std * noise
             else:
                 x_next = mean
         elif method == "ddim":

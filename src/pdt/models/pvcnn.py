@@ -68,35 +68,14 @@ class PVConv(nn.Module):
         return devoxelize(grid, points) + self.point_branch(features)
 
 
-def normal_spread(ref: torch.Tensor, normals: torch.Tensor, k: int) -> torch.Tensor:
-    """(B, N, 3) points and unit normals -> (B, N, 3): the eigenvalues, ascending, of the second
-    moment of the normals of each point's k nearest points (itself included). On a flat patch they
-    are (0, 0, 1); along a crease two are non-zero, at a corner all three. No gradient flows. It
-    holds the (B, N, N) distances: 256 MB a shape at N = 8192."""
-    with torch.no_grad():
-        k = min(k, ref.shape[1])
-        idx = torch.cdist(ref, ref).topk(k, dim=-1, largest=False).indices  # (B, N, k)
-        nb = torch.gather(normals[:, None].expand(-1, ref.shape[1], -1, -1), 2,
-                          idx[..., None].expand(-1, -1, -1, 3))  # (B, N, k, 3)
-        second = nb.transpose(-1, -2) @ nb / k  # (B, N, 3, 3)
-        return torch.linalg.eigvalsh(second.double()).to(ref.dtype)
-
-
 class PVCNN(nn.Module):
-    """Reference points (B, N, 3) [+ normals] -> per-point features F_ref (B, N, out_channels).
-
-    local_k > 0 (not in the paper; needs normals) adds `normal_spread` over each point's local_k
-    nearest reference points to the input channels: a corner detector at the sampling density.
-    """
+    """Reference points (B, N, 3) [+ normals] -> per-point features F_ref (B, N, out_channels)."""
 
     def __init__(self, channels: tuple[int, ...], resolutions: tuple[int, ...], out_channels: int,
-                 use_normals: bool = True, local_k: int = 0):
+                 use_normals: bool = True):
         super().__init__()
         self.use_normals = use_normals
-        if local_k and not use_normals:
-            raise ValueError("PVCNN: local_k needs the normals (use_normals)")
-        self.local_k = local_k
-        in_ch = (6 if use_normals else 3) + (3 if local_k else 0)
+        in_ch = 6 if use_normals else 3
         blocks, c = [], in_ch
         for ch, r in zip(channels, resolutions):
             blocks.append(PVConv(c, ch, r))
@@ -108,8 +87,6 @@ class PVCNN(nn.Module):
 
     def forward(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         x = torch.cat([ref, normals], dim=-1) if self.use_normals else ref  # (B, N, 3|6)
-        if self.local_k:
-            x = torch.cat([x, normal_spread(ref, normals, self.local_k)], dim=-1)  # (B, N, 9)
         x = x.transpose(1, 2)  # (B, C, N)
         outs = [x]
         for block in self.blocks:

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 
 from pdt.config import ModelConfig
-from pdt.models.dit import encode_reference, encoder_blocks
+from pdt.models.denoiser import encode_reference
 from pdt.models.pvcnn import PVCNN
 
 
@@ -18,9 +18,7 @@ class Regressor(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals,
-                                       cfg.local_normals)
-        self.encoder_blocks = encoder_blocks(cfg)
+        self.reference_encoder = PVCNN(cfg.pvcnn_channels, cfg.pvcnn_resolutions, cfg.width, cfg.use_normals)
         hidden = int(cfg.width * cfg.mlp_ratio)
         layers: list[nn.Module] = []
         for _ in range(max(1, cfg.depth)):
@@ -30,7 +28,7 @@ class Regressor(nn.Module):
         self.head = nn.Linear(cfg.width, 3)
 
     def encode(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
-        return encode_reference(self, ref, normals)
+        return encode_reference(self.reference_encoder, self.cfg, ref, normals)
 
     def forward(self, ref: torch.Tensor, normals: torch.Tensor | None = None) -> torch.Tensor:
         """ref (B, N, 3) unit-box reference points [+ normals] -> (B, N, 3) predicted F(ref) in the
