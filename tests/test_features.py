@@ -125,16 +125,17 @@ def test_remesh_snaps_given_keypoints_only_on_request(cube):
 
 
 def _stand_in_model(monkeypatch, mesh, unit_points):
-    """pdt.api.sample replaced by one that returns these transformed points (unit-box frame)."""
+    """The sampler remesh calls (pdt.pipeline.sample) replaced by one that returns these transformed
+    points (unit-box frame)."""
     from types import SimpleNamespace
 
-    import pdt.api
+    import pdt.apps.remesh
     from pdt.geometry.normalize import fit_unit_box
 
     norm = fit_unit_box(mesh.vertices)
     stand_in = SimpleNamespace(points=norm.undo(unit_points), structure=norm.undo(unit_points[:3]), notes=[],
                                normalization=norm)
-    monkeypatch.setattr(pdt.api, "sample", lambda *a, **k: stand_in)
+    monkeypatch.setattr(pdt.apps.remesh, "sample", lambda *a, **k: stand_in)
     return SimpleNamespace(config=SimpleNamespace(sample=SimpleNamespace(threshold=0.015, min_cluster=3)))
 
 

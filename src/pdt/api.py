@@ -1,53 +1,41 @@
-"""The public functions: `train`, `load`, `sample`. The CLI calls only these."""
+"""The public functions: `train`, `load`, `sample`, `remesh`, `rig`, `extract_lines`, and the writers of
+their results (`write_transform`, `save_remesh`, `save_rig`, `save_lines`). The CLI calls only these.
+
+`load`, `sample` and the model container live in `pdt.pipeline` (below the applications) and are
+re-exported here; `train` imports the trainer only when called, so inference never loads it.
+"""
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+import json
 from pathlib import Path
 
 import numpy as np
-import torch
-from tqdm import tqdm
 
-from pdt.checkpoint import load_checkpoint, load_weights, split_prefix
+from pdt.apps.lines import LINE_FORMATS, extract_lines as _extract
+from pdt.apps.remesh import remesh as _remesh
+from pdt.apps.rig import rig as _rig, rig_format
 from pdt.config import Config, load_config
-from pdt.diffusion.ddpm import Diffusion
-from pdt.diffusion.guidance import InwardGuidance, SurfaceGuidance
-from pdt.diffusion.precond import eps_model
-from pdt.diffusion.samplers import respaced_steps, sample as run_sampler
-from pdt.errors import PdtError
-from pdt.geometry.clustering import cluster
 from pdt.geometry.io import Mesh, load_mesh
-from pdt.geometry.normalize import Normalization, fit_unit_box
-from pdt.geometry.normals import estimate_normals
-from pdt.geometry.proximity import SurfaceQuery
-from pdt.geometry.medial import medial_points
-from pdt.geometry.sampling import sample_surface
-from pdt.limits import MAX_POINTS, MAX_SEED
-from pdt.models.denoiser import Denoiser
-from pdt.training import Trainer, build_diffusion, build_model
+from pdt.pipeline import PDTModel, Transform, check_sample_options, load, sample
+
+__all__ = ["LINE_FORMATS", "PDTModel", "Transform", "check_sample_options", "extract_lines", "load", "remesh",
+           "rig", "rig_format", "sample", "save_lines", "save_remesh", "save_rig", "train", "write_transform"]
 
 
 def remesh(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
     """Remesh a dense mesh (see `pdt.apps.remesh.remesh`); `model` None needs keypoints=..."""
-    from pdt.apps.remesh import remesh as _remesh
-
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _remesh(mesh, model=model, **kwargs)
 
 
 def rig(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
     """Rig a character mesh (see `pdt.apps.rig.rig`); `model` None needs joints=..."""
-    from pdt.apps.rig import rig as _rig
-
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _rig(mesh, model=model, **kwargs)
 
 
 def extract_lines(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
     """Feature lines of a garment mesh (see `pdt.apps.lines.extract_lines`); `model` None needs points=..."""
-    from pdt.apps.lines import extract_lines as _extract
-
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _extract(mesh, model=model, **kwargs)
 
@@ -55,168 +43,79 @@ def extract_lines(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
 def train(config: Config | str, out_dir: str | Path, *, overrides: list[str] | None = None, resume: bool = False,
           device: str = "cpu", progress: bool = True) -> Path:
     """Train a model; returns the path of the final checkpoint (out_dir/checkpoint.safetensors)."""
+    from pdt.training import Trainer
+
     cfg = load_config(config, overrides) if isinstance(config, (str, Path)) else config.override(overrides or [])
     return Trainer(cfg, out_dir, device=device, resume=resume, progress=progress).fit()
 
 
-@dataclass
-class PDTModel:
-    """A trained denoiser (EMA weights), its config and its diffusion process.
+def write_transform(res: Transform, out: Path, extra: dict | None = None) -> list[Path]:
+    """Write a Transform into directory `out`: points.ply, structure.ply, structure.json [, trajectory.npz]."""
+    from pdt.geometry.io import atomic_write, make_folder, save_points_ply
 
-    With config.model.kind == "regression", `denoiser` is the feed-forward baseline (a Regressor)
-    and `sample` runs it once instead of the diffusion sampler."""
+    make_folder(out)
+    paths = []
+    p = out / "points.ply"
+    save_points_ply(p, res.points, {"ref_x": res.reference[:, 0], "ref_y": res.reference[:, 1],
+                                    "ref_z": res.reference[:, 2], "cluster": res.labels})
+    paths.append(p)
+    p = out / "structure.ply"
+    save_points_ply(p, res.structure, {"size": res.cluster_sizes})
+    paths.append(p)
+    doc = dict(extra or {}, structure=res.structure.tolist(), cluster_sizes=res.cluster_sizes.tolist(),
+               num_points=len(res.points), notes=res.notes, normalization=res.normalization.to_dict())
+    p = out / "structure.json"
+    atomic_write(p, lambda tmp: tmp.write_text(json.dumps(doc, indent=1)))
+    paths.append(p)
+    if res.trajectory_x:
+        p = out / "trajectory.npz"
+        arrays = dict(t=np.asarray(res.trajectory_t), x=np.stack(res.trajectory_x).astype(np.float32),
+                      x0=np.stack(res.trajectory_x0).astype(np.float32), reference=res.reference.astype(np.float32))
 
-    config: Config
-    denoiser: Denoiser
-    diffusion: Diffusion
-    step: int
-    device: torch.device
+        def write_npz(tmp: Path) -> None:
+            with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name
+                np.savez_compressed(f, **arrays)
 
-
-def load(path: str | Path, device: str = "cpu", weights: str = "ema") -> PDTModel:
-    """Rebuild the model from a checkpoint alone. weights: 'ema' (default) or 'model' (raw)."""
-    if weights not in ("ema", "model"):
-        raise ValueError("weights must be 'ema' or 'model'")
-    cfg, tensors, state = load_checkpoint(path)
-    net = build_model(cfg)
-    load_weights(net, split_prefix(tensors, f"{weights}."), path, cfg.preset)
-    dev = torch.device(device)
-    return PDTModel(cfg, net.to(dev).eval(), build_diffusion(cfg), int(state.get("step", 0)), dev)
-
-
-@dataclass
-class Transform:
-    """The result of transforming one shape, in the input's own coordinates."""
-
-    reference: np.ndarray  # (N, 3) reference points sampled on the input
-    points: np.ndarray  # (N, 3) transformed points; points[i] is paired with reference[i]
-    structure: np.ndarray  # (K, 3) clustered structure points (cluster centroids)
-    cluster_sizes: np.ndarray  # (K,) number of points in each cluster
-    labels: np.ndarray  # (N,) cluster of each point (-1: dropped by min_cluster)
-    normalization: Normalization  # input frame -> unit box
-    trajectory_t: list[int] = field(default_factory=list)  # paper's t of each record (0 = final)
-    trajectory_x: list[np.ndarray] = field(default_factory=list)  # (N, 3) x_t, input coordinates
-    trajectory_x0: list[np.ndarray] = field(default_factory=list)  # (N, 3) x0 estimates
-    notes: list[str] = field(default_factory=list)  # e.g. "SGA off: input is a point cloud"
+        atomic_write(p, write_npz)
+        paths.append(p)
+    return paths
 
 
-def check_sample_options(model: PDTModel, *, num_points: int | None = None, steps: int | None = None,
-                         rho: float | None = None, threshold: float | None = None, min_cluster: int | None = None,
-                         seed: int = 0, trajectory_every: int = 0) -> None:
-    """PdtError for a sampling option out of range (None: the checkpoint's default), before any work.
-    steps: 1 to the model's T; num_points: 1 to MAX_POINTS; rho >= 0; threshold > 0; min_cluster >= 1;
-    seed: 0 to 2**32 - 1; all finite."""
-    import math
+def save_remesh(res, out: Path, keypoints_path: Path) -> list[Path]:
+    """Write a remesh result, all or nothing: the mesh to `out`, its keypoints to `keypoints_path` (PLY)."""
+    from pdt.geometry.io import OutputSet, save_mesh, save_points_ply
 
-    T = model.diffusion.T if model.diffusion is not None else None
-
-    def bad(name, value, span):
-        raise PdtError(f"{name} {value!r} is out of range ({span})")
-
-    def whole(v) -> bool:
-        return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-
-    if num_points is not None and not (whole(num_points) and 1 <= num_points <= MAX_POINTS):
-        bad("points", num_points, f"give 1 to {MAX_POINTS}")
-    if steps is not None and not (whole(steps) and steps >= 1 and (T is None or steps <= T)):
-        bad("steps", steps, f"this model has {T} diffusion steps: give 1 to {T}" if T else "give at least 1")
-    if rho is not None and not (math.isfinite(rho) and rho >= 0):
-        bad("rho", rho, "give a finite number >= 0")
-    if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
-        bad("threshold", threshold, "give a finite number > 0")
-    if min_cluster is not None and not (whole(min_cluster) and min_cluster >= 1):
-        bad("min-cluster", min_cluster, "give at least 1")
-    if not (whole(seed) and 0 <= seed <= MAX_SEED):
-        bad("seed", seed, f"give 0 to {MAX_SEED}")
-    if not (whole(trajectory_every) and trajectory_every >= 0):
-        bad("trajectory-every", trajectory_every, "give at least 0")
+    out, keypoints_path = Path(out), Path(keypoints_path)
+    with OutputSet() as tx:
+        tx.mkdir(out.parent)
+        save_points_ply(keypoints_path, res.keypoints)
+        save_mesh(out, res.mesh)
+    return [out, keypoints_path]
 
 
-def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points: int | None = None,
-           steps: int | None = None, sampler: str | None = None, sga: str | None = None, rho: float | None = None,
-           exact_sga: bool | None = None, threshold: float | None = None, min_cluster: int | None = None,
-           seed: int = 0, trajectory_every: int = 0, progress: bool = False,
-           callback: Callable[[int, int, torch.Tensor, torch.Tensor], None] | None = None) -> Transform:
-    """Transform one shape (a Mesh, a mesh file, or an (M, 3) point array) with a trained model.
+def save_rig(res, out: Path, fmt: str | None, joints_path: Path) -> list[Path]:
+    """Write a rig result, all or nothing: the rig to `out` (GLB, RigNet text + OBJ, or JSON; see
+    `pdt.apps.rig.write_rig`), its joints to `joints_path` (PLY). Returns the rig's files, then the joints'."""
+    from pdt.apps.rig import write_rig
+    from pdt.geometry.io import OutputSet, save_points_ply
 
-    Unset options take the checkpoint's `sample` config. sga: 'surface', 'inward' or 'none'.
-    callback(k, t, x_t, x0_hat) is called after every sampling step (k steps done, t the step
-    index; tensors (1, N, 3) in the diffusion frame: unit-box coordinates times diffusion.scale).
-    """
-    check_sample_options(model, num_points=num_points, steps=steps, rho=rho, threshold=threshold,
-                         min_cluster=min_cluster, seed=seed, trajectory_every=trajectory_every)
-    sc = model.config.sample
-    mesh = shape if isinstance(shape, Mesh) else (
-        Mesh(np.asarray(shape, dtype=np.float64), None) if isinstance(shape, np.ndarray) else load_mesh(shape))
-    n = num_points or model.config.data.num_points
-    sga = sc.sga if sga is None else sga
-    rng = np.random.default_rng(seed)
-    norm = fit_unit_box(mesh.vertices)
-    verts = norm.apply(mesh.vertices)
-    notes: list[str] = []
-    if mesh.faces is None or len(mesh.faces) == 0:
-        if model.config.data.reference == "medial":
-            raise PdtError("this model takes reference points inside the body (data.reference=medial): it needs "
-                           "a mesh with faces, not a point cloud")
-        pick = rng.choice(len(verts), size=n, replace=len(verts) < n)
-        ref, normals = verts[pick], estimate_normals(verts)[pick]
-        if sga != "none":
-            notes.append(f"SGA ({sga}) off: the input is a point cloud and SGA needs faces")
-            sga = "none"
-        surface = None
-    else:
-        ref, normals, _ = sample_surface(verts, mesh.faces, n, rng)
-        surface = SurfaceQuery(verts, mesh.faces) if sga != "none" else None
-        if model.config.data.reference == "medial":
-            ref = medial_points(verts, mesh.faces, ref, normals)[0]  # the same inside test as in training
-    s = model.config.diffusion.scale
-    guidance = None
-    if sga != "none":
-        kind = {"surface": SurfaceGuidance, "inward": InwardGuidance}.get(sga)
-        if kind is None:
-            raise PdtError(f"unknown SGA mode {sga!r}; use surface, inward or none")
-        guidance = kind(surface, s, rho=sc.sga_rho if rho is None else rho,
-                        t_max=int(round(sc.sga_start * model.diffusion.T)),
-                        exact=sc.sga_exact if exact_sga is None else exact_sga)
-    dev, net = model.device, model.denoiser
-    ref_t = torch.as_tensor(ref, dtype=torch.float32, device=dev)[None]
-    nrm_t = torch.as_tensor(normals, dtype=torch.float32, device=dev)[None]
-    if model.config.model.kind == "regression":
-        with torch.no_grad():
-            pts_unit = net(ref_t, nrm_t)[0].double().cpu().numpy() / s
-        if guidance is not None:
-            notes.append("SGA off: the regression baseline has no sampling steps to guide")
-        return _finish(pts_unit, ref, norm, threshold or sc.threshold, min_cluster or sc.min_cluster, notes)
-    with torch.no_grad():
-        f_ref = net.encode(ref_t, nrm_t)  # once per shape, not once per step
-    gen = torch.Generator(device=dev).manual_seed(seed)
-    x_T = torch.randn((1, n, 3), generator=gen, device=dev)
-    n_steps = steps if steps else (sc.steps or None)
-    total = len(respaced_steps(model.diffusion.T, n_steps))
-    bar = tqdm(total=total, desc="sample", disable=not progress, dynamic_ncols=True)
-    eps = eps_model(net, model.diffusion, model.config)
-    result = run_sampler(lambda x, t: eps(x, t, f_ref=f_ref, ref=ref_t), x_T, model.diffusion, steps=n_steps,
-                         method=sampler or sc.sampler, guidance=guidance, generator=gen,
-                         callback=lambda *a: (bar.update(1), callback(*a) if callback else None),
-                         record_every=trajectory_every)
-    bar.close()
-
-    def to_input(x: torch.Tensor) -> np.ndarray:
-        return norm.undo(x[0].double().cpu().numpy() / s)
-
-    out = _finish(result.x0[0].double().cpu().numpy() / s, ref, norm, threshold or sc.threshold,
-                  min_cluster or sc.min_cluster, notes)
-    out.trajectory_t = result.trajectory_t
-    out.trajectory_x = [to_input(x) for x in result.trajectory_x]
-    out.trajectory_x0 = [to_input(x) for x in result.trajectory_x0]
-    return out
+    out, joints_path = Path(out), Path(joints_path)
+    with OutputSet() as tx:
+        tx.mkdir(out.parent)
+        save_points_ply(joints_path, res.joints)
+        written = write_rig(res, out, fmt)
+    return [*written, joints_path]
 
 
-def _finish(pts_unit: np.ndarray, ref: np.ndarray, norm: Normalization, threshold: float, min_cluster: int,
-            notes: list[str]) -> Transform:
-    """Cluster the final points (unit-box frame) and return everything in the input's coordinates."""
-    if not np.all(np.isfinite(pts_unit)):
-        raise PdtError("sampling diverged (non-finite points); is the checkpoint trained?")
-    clusters = cluster(pts_unit, threshold, min_cluster)
-    return Transform(reference=norm.undo(ref), points=norm.undo(pts_unit), structure=norm.undo(clusters.centroids),
-                     cluster_sizes=clusters.sizes, labels=clusters.labels, normalization=norm, notes=notes)
+def save_lines(res, out: Path, points_path: Path) -> list[Path]:
+    """Write a feature-lines result, all or nothing: the polylines to `out` (OBJ, PLY or JSON), the
+    line points to `points_path` (PLY)."""
+    from pdt.geometry.io import OutputSet, save_points_ply
+    from pdt.lines.polyline_io import write_polylines
+
+    out, points_path = Path(out), Path(points_path)
+    with OutputSet() as tx:
+        tx.mkdir(out.parent)
+        save_points_ply(points_path, res.points)
+        write_polylines(out, res.polylines)
+    return [out, points_path]

@@ -5,17 +5,15 @@ Bad input raises PdtError deep down; here it becomes one line on stderr and exit
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from pdt.cli_batch import add_batch_parser
+from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, Parser, check_paths, integer, real
+from pdt.cli_common import load_points, task_model
 from pdt.cli_demo import add_demo_parser
 from pdt.cli_evaluate import add_evaluate_parser
-from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, Parser, check_paths, integer, real
 from pdt.errors import PdtError
 from pdt.geometry.io import OutputSet
 
@@ -48,71 +46,14 @@ def _sample(a: argparse.Namespace) -> int:
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     with OutputSet():
-        written = write_transform(res, out, extra={"input": str(a.input), "checkpoint": str(a.checkpoint)})
+        written = api.write_transform(res, out, extra={"input": str(a.input), "checkpoint": str(a.checkpoint)})
     print(f"{len(res.points)} points -> {len(res.structure)} structure points; wrote {', '.join(str(p) for p in written)}")
     return 0
 
 
-def write_transform(res, out: Path, extra: dict | None = None) -> list[Path]:
-    """Write a Transform into directory `out`: points.ply, structure.ply, structure.json [, trajectory.npz]."""
-    from pdt.geometry.io import atomic_write, make_folder, save_points_ply
-
-    make_folder(out)
-    paths = []
-    p = out / "points.ply"
-    save_points_ply(p, res.points, {"ref_x": res.reference[:, 0], "ref_y": res.reference[:, 1],
-                                    "ref_z": res.reference[:, 2], "cluster": res.labels})
-    paths.append(p)
-    p = out / "structure.ply"
-    save_points_ply(p, res.structure, {"size": res.cluster_sizes})
-    paths.append(p)
-    doc = dict(extra or {}, structure=res.structure.tolist(), cluster_sizes=res.cluster_sizes.tolist(),
-               num_points=len(res.points), notes=res.notes, normalization=res.normalization.to_dict())
-    p = out / "structure.json"
-    atomic_write(p, lambda tmp: tmp.write_text(json.dumps(doc, indent=1)))
-    paths.append(p)
-    if res.trajectory_x:
-        p = out / "trajectory.npz"
-        arrays = dict(t=np.asarray(res.trajectory_t), x=np.stack(res.trajectory_x).astype(np.float32),
-                      x0=np.stack(res.trajectory_x0).astype(np.float32), reference=res.reference.astype(np.float32))
-
-        def write_npz(tmp: Path) -> None:
-            with open(tmp, "wb") as f:  # a file object: np.savez would append ".npz" to a name
-                np.savez_compressed(f, **arrays)
-
-        atomic_write(p, write_npz)
-        paths.append(p)
-    return paths
-
-
-def _task_model(a: argparse.Namespace, task: str):
-    """--checkpoint, else the built-in model of `task`; refused when trained for another task or
-    when a sampling option is out of its range (--steps beyond the model's T)."""
-    from pdt import api
-    from pdt.checkpoints import builtin_checkpoint, check_task
-
-    if not a.checkpoint:
-        a.checkpoint = builtin_checkpoint(task)
-        if not a.quiet:
-            print(f"note: no --checkpoint: using the built-in one ({a.checkpoint.name}; its scores are in the "
-                  "README)", file=sys.stderr)
-    model = api.load(a.checkpoint, device=a.device)
-    check_task(model, task, a.checkpoint)
-    api.check_sample_options(model, steps=a.steps, num_points=a.points, threshold=getattr(a, "threshold", None),
-                             min_cluster=getattr(a, "min_cluster", None), seed=a.seed)
-    return model
-
-
-def _load_points(path: str):
-    """Given keypoints, joints or line points: a PLY point file, or the vertices of any mesh file."""
-    from pdt.geometry.io import load_mesh, load_points_ply
-
-    return load_points_ply(path)[0] if path.lower().endswith(".ply") else load_mesh(path).vertices
-
-
 def _remesh(a: argparse.Namespace) -> int:
-    from pdt.apps.remesh import remesh
-    from pdt.geometry.io import load_mesh, save_mesh, save_points_ply
+    from pdt import api
+    from pdt.geometry.io import load_mesh
 
     out = Path(a.out)
     if out.suffix.lower() not in (".obj", ".ply", ".glb"):
@@ -122,17 +63,14 @@ def _remesh(a: argparse.Namespace) -> int:
     mesh = load_mesh(a.input)
     if mesh.is_point_cloud:
         raise PdtError(f"{a.input}: is a point cloud: remeshing needs faces")
-    keypoints = _load_points(a.keypoints) if a.keypoints else None
-    model = _task_model(a, "remesh") if keypoints is None else None
-    res = remesh(mesh, model=model, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
-                 min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
-                 corners=not a.all_keypoints, max_error=a.max_error, progress=not a.quiet)
+    keypoints = load_points(a.keypoints) if a.keypoints else None
+    model = task_model(a, "remesh") if keypoints is None else None
+    res = api.remesh(model, mesh, keypoints=keypoints, num_points=a.points, steps=a.steps, threshold=a.threshold,
+                     min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
+                     corners=not a.all_keypoints, max_error=a.max_error, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    with OutputSet() as tx:
-        tx.mkdir(out.parent)
-        save_points_ply(kp_path, res.keypoints)
-        save_mesh(out, res.mesh)
+    api.save_remesh(res, out, kp_path)
     error = f", within {res.error:.2%} of the input's diagonal (Hausdorff)" if a.max_error else ""
     print(f"{len(mesh.vertices)} vertices -> {len(res.keypoints)} keypoints -> {len(res.mesh.vertices)} vertices, "
           f"{len(res.mesh.faces)} faces{error}; wrote {out} and {kp_path}")
@@ -140,11 +78,11 @@ def _remesh(a: argparse.Namespace) -> int:
 
 
 def _rig(a: argparse.Namespace) -> int:
-    from pdt.apps.rig import rig, rig_format, write_rig
-    from pdt.geometry.io import load_mesh, save_points_ply
+    from pdt import api
+    from pdt.geometry.io import load_mesh
 
     out = Path(a.out)
-    fmt = rig_format(out, a.format)
+    fmt = api.rig_format(out, a.format)
     if fmt == "glb" and out.suffix.lower() != ".glb":
         raise PdtError(f"-o {out}: GLB output needs a .glb file name")
     jp = out.with_suffix(".joints.ply")
@@ -153,42 +91,35 @@ def _rig(a: argparse.Namespace) -> int:
     mesh = load_mesh(a.input)
     if mesh.is_point_cloud:
         raise PdtError(f"{a.input}: is a point cloud: a skeleton and skin weights need faces")
-    joints = _load_points(a.joints) if a.joints else None
-    model = _task_model(a, "rig") if joints is None else None
-    res = rig(mesh, model=model, joints=joints, num_points=a.points, steps=a.steps, threshold=a.threshold,
-              min_cluster=a.min_cluster, seed=a.seed, weights=a.weights, progress=not a.quiet)
+    joints = load_points(a.joints) if a.joints else None
+    model = task_model(a, "rig") if joints is None else None
+    res = api.rig(model, mesh, joints=joints, num_points=a.points, steps=a.steps, threshold=a.threshold,
+                  min_cluster=a.min_cluster, seed=a.seed, weights=a.weights, progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    with OutputSet() as tx:
-        tx.mkdir(out.parent)
-        save_points_ply(jp, res.joints)
-        written = write_rig(res, out, fmt)
+    written = api.save_rig(res, out, fmt, jp)
     print(f"{len(mesh.vertices)} vertices -> {len(res.joints)} joints, {len(res.rig.bones)} bones, root "
-          f"{res.rig.names[res.rig.root]!r}; wrote " + ", ".join(str(p) for p in [*written, jp]))
+          f"{res.rig.names[res.rig.root]!r}; wrote " + ", ".join(str(p) for p in written))
     return 0
 
 
 def _lines(a: argparse.Namespace) -> int:
-    from pdt.apps.lines import LINE_FORMATS, extract_lines
-    from pdt.geometry.io import load_mesh, save_points_ply
-    from pdt.lines.polyline_io import write_polylines
+    from pdt import api
+    from pdt.geometry.io import load_mesh
 
     out = Path(a.out)
-    if out.suffix.lower() not in LINE_FORMATS:
-        raise PdtError(f"-o {out}: the output must end in {', '.join(LINE_FORMATS)}")
+    if out.suffix.lower() not in api.LINE_FORMATS:
+        raise PdtError(f"-o {out}: the output must end in {', '.join(api.LINE_FORMATS)}")
     pp = out.with_suffix(".points.ply")
     check_paths(inputs=[a.input, a.points_file, a.checkpoint], files=[out, pp])
     mesh = load_mesh(a.input)
-    given = _load_points(a.points_file) if a.points_file else None
-    model = _task_model(a, "lines") if given is None else None
-    res = extract_lines(mesh, model=model, points=given, num_points=a.points, steps=a.steps, seed=a.seed,
-                        progress=not a.quiet)
+    given = load_points(a.points_file) if a.points_file else None
+    model = task_model(a, "lines") if given is None else None
+    res = api.extract_lines(model, mesh, points=given, num_points=a.points, steps=a.steps, seed=a.seed,
+                            progress=not a.quiet)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
-    with OutputSet() as tx:
-        tx.mkdir(out.parent)
-        save_points_ply(pp, res.points)
-        write_polylines(out, res.polylines)
+    api.save_lines(res, out, pp)
     closed = sum(pl.closed for pl in res.polylines)
     print(f"{len(res.raw_points)} points -> {len(res.points)} line points -> {len(res.polylines)} polylines "
           f"({closed} closed); wrote {out} and {pp}")

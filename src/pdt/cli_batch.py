@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pdt.cli_checks import POINTS, POSITIVE, SEED, STEPS, check_paths, integer, real
 from pdt.errors import PdtError
-from pdt.geometry.io import MESH_SUFFIXES, POINT_SUFFIXES, OutputSet
+from pdt.geometry.io import MESH_SUFFIXES, POINT_SUFFIXES
 
 # per task: --format choices -> the output's suffix (first: the default)
 FORMATS = {"remesh": {"obj": ".obj", "ply": ".ply", "glb": ".glb"},
@@ -135,47 +135,34 @@ def _load(src: Path, what: str):
 
 
 def _remesh_one(a, model, src: Path, outs: list[Path]):
-    from pdt.apps.remesh import remesh
-    from pdt.geometry.io import save_mesh, save_points_ply
+    from pdt import api
 
     mesh = _load(src, "remeshing needs faces")
-    res = remesh(mesh, model=model, keypoints=None, num_points=a.points, steps=a.steps, threshold=a.threshold,
-                 min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
-                 corners=not a.all_keypoints, max_error=a.max_error, progress=False)
-    with OutputSet() as tx:
-        tx.mkdir(outs[0].parent)
-        save_points_ply(outs[1], res.keypoints)
-        save_mesh(outs[0], res.mesh)
+    res = api.remesh(model, mesh, keypoints=None, num_points=a.points, steps=a.steps, threshold=a.threshold,
+                     min_cluster=a.min_cluster, seed=a.seed, target_faces=a.target_faces, feature_snap=a.feature_snap,
+                     corners=not a.all_keypoints, max_error=a.max_error, progress=False)
+    api.save_remesh(res, outs[0], outs[1])
     return res.notes, (f"{len(mesh.vertices)} vertices -> {len(res.keypoints)} keypoints -> "
                        f"{len(res.mesh.vertices)} vertices, {len(res.mesh.faces)} faces")
 
 
 def _rig_one(a, model, src: Path, outs: list[Path]):
-    from pdt.apps.rig import rig, write_rig
-    from pdt.geometry.io import save_points_ply
+    from pdt import api
 
     mesh = _load(src, "a skeleton and skin weights need faces")
-    res = rig(mesh, model=model, joints=None, num_points=a.points, steps=a.steps, threshold=a.threshold,
-              min_cluster=a.min_cluster, seed=a.seed, weights=a.weights, progress=False)
-    with OutputSet() as tx:
-        tx.mkdir(outs[0].parent)
-        save_points_ply(outs[-1], res.joints)
-        write_rig(res, outs[0], a.format)
+    res = api.rig(model, mesh, joints=None, num_points=a.points, steps=a.steps, threshold=a.threshold,
+                  min_cluster=a.min_cluster, seed=a.seed, weights=a.weights, progress=False)
+    api.save_rig(res, outs[0], a.format, outs[-1])
     return res.notes, f"{len(res.joints)} joints, {len(res.rig.bones)} bones, root {res.rig.names[res.rig.root]!r}"
 
 
 def _lines_one(a, model, src: Path, outs: list[Path]):
-    from pdt.apps.lines import extract_lines
-    from pdt.geometry.io import save_points_ply
-    from pdt.lines.polyline_io import write_polylines
+    from pdt import api
 
     mesh = _load(src, "")
-    res = extract_lines(mesh, model=model, points=None, num_points=a.points, steps=a.steps, seed=a.seed,
-                        progress=False)
-    with OutputSet() as tx:
-        tx.mkdir(outs[0].parent)
-        save_points_ply(outs[1], res.points)
-        write_polylines(outs[0], res.polylines)
+    res = api.extract_lines(model, mesh, points=None, num_points=a.points, steps=a.steps, seed=a.seed,
+                            progress=False)
+    api.save_lines(res, outs[0], outs[1])
     closed = sum(pl.closed for pl in res.polylines)
     return res.notes, f"{len(res.points)} line points -> {len(res.polylines)} polylines ({closed} closed)"
 
@@ -220,7 +207,7 @@ def _reason(exc: BaseException, src: Path) -> str:
 def _batch(a: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from pdt.cli import _task_model
+    from pdt.cli_common import task_model
     from pdt.geometry.io import remove_stale_temporaries
 
     task, out = a.task, Path(a.out)
@@ -232,7 +219,7 @@ def _batch(a: argparse.Namespace) -> int:
     mine = select_shard(jobs, shard)
     a.device = _device(a)
     pending = [src for src, outs in mine if not all(p.exists() for p in outs)]
-    model = _task_model(a, task) if pending else None  # once, before any input; not at all when all are done
+    model = task_model(a, task) if pending else None  # once, before any input; not at all when all are done
     out.mkdir(parents=True, exist_ok=True)
     counts = dict.fromkeys(STATUSES, 0)
     where = f", shard {shard[0]}/{shard[1]}" if shard[1] > 1 else ""

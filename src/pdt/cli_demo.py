@@ -95,7 +95,6 @@ def _demo_run(a: argparse.Namespace, out: Path) -> int:
 
 def _demo_train(a: argparse.Namespace) -> int:
     from pdt import api
-    from pdt.cli import write_transform
     from pdt.config import load_config
     from pdt.data.procedural import procedural_shapes
     from pdt.evaluation import keypoint_recovery
@@ -112,7 +111,7 @@ def _demo_train(a: argparse.Namespace) -> int:
     save_mesh(mesh_path, Mesh(shape.vertices, shape.faces))
     print(f"[2/3] transforming training shape 0 ({len(shape.targets)} vertices) with {model.diffusion.T} DDPM steps")
     res = api.sample(model, Mesh(shape.vertices, shape.faces), seed=a.seed, trajectory_every=50, progress=not a.quiet)
-    written = write_transform(res, out / "sample", extra={"input": str(mesh_path), "checkpoint": str(ckpt)})
+    written = api.write_transform(res, out / "sample", extra={"input": str(mesh_path), "checkpoint": str(ckpt)})
     rec = keypoint_recovery(res.structure, shape.targets, 0.05)
     print(f"[3/3] {len(res.points)} points -> {len(res.structure)} clusters after {model.step} training steps; "
           f"vertices recovered within 0.05: {rec['recall']:.0%}, keypoints near a vertex: {rec['precision']:.0%}")

@@ -118,13 +118,14 @@ class DataConfig:
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
     def validate(self) -> None:
-        sources = ("procedural", "artist-procedural", "meshes", "characters", "critters", "rigs", "garments",
-                   "garment-files")
+        from pdt.data.sources import SOURCES
+
         parts = self.source.split("+")
-        _check(all(p in sources for p in parts) and len(set(parts)) == len(parts),
-               f"data.source must be one of {', '.join(sources)} or several joined by '+'; got {self.source!r}")
-        with_path = {"meshes", "rigs", "garment-files"} & set(parts)
-        _check(len(with_path) <= 1, "data.source can use only one of meshes, rigs, garment-files (one data.path)")
+        _check(all(p in SOURCES for p in parts) and len(set(parts)) == len(parts),
+               f"data.source must be one of {', '.join(SOURCES)} or several joined by '+'; got {self.source!r}")
+        from_files = [name for name, s in SOURCES.items() if s.reads_path]
+        with_path = set(from_files) & set(parts)
+        _check(len(with_path) <= 1, f"data.source can use only one of {', '.join(from_files)} (one data.path)")
         _check(not with_path or bool(self.path), f"data.source {self.source} needs data.path")
         _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")

@@ -15,7 +15,6 @@ import copy
 import json
 import os
 import sys
-import tempfile
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -28,18 +27,15 @@ from tqdm import tqdm
 
 from pdt.checkpoint import load_checkpoint, load_weights, non_finite, save_checkpoint, split_prefix
 from pdt.config import Config
-from pdt.data.dataset import ShapeDataset, cached_shapes
-from pdt.data.artist import find_meshes, preprocess, split_by_file
-from pdt.data.artist_procedural import artist_shapes
-from pdt.data.procedural import procedural_shapes
-from pdt.diffusion.ddpm import Diffusion
+from pdt.data.dataset import ShapeDataset
+from pdt.data.sources import load_shapes
 from pdt.diffusion.precond import eps_model
-from pdt.diffusion.schedules import get_schedule
 from pdt.errors import PdtError
 from pdt.geometry.io import remove_stale_temporaries
 from pdt.models import fused_attention
-from pdt.models.denoiser import Denoiser
-from pdt.models.regressor import Regressor
+from pdt.pipeline import build_diffusion, build_model
+
+__all__ = ["CHECKPOINT_NAME", "Trainer", "build_diffusion", "build_model", "build_shapes", "load_shapes"]
 
 CHECKPOINT_NAME = "checkpoint.safetensors"
 
@@ -73,86 +69,12 @@ class _Range(torch.utils.data.Sampler):
         return (self.stop - self.start) * self.batch
 
 
-def load_shapes(cfg: Config, progress: bool = False) -> list:
-    """The training shapes named by cfg.data (procedural ones and/or artist meshes from disk)."""
-    d = cfg.data
-    shapes = []
-    for source in d.source.split("+"):
-        if source == "meshes":
-            shapes += _mesh_shapes(cfg, progress)
-            continue
-        if source == "rigs":
-            from pdt.data.rigged import rigged_shapes
-
-            shapes += rigged_shapes(d.path, split=d.split, seed=d.seed, test_fraction=d.test_fraction,
-                                    val_fraction=d.val_fraction, max_vertices=d.max_vertices, progress=progress,
-                                    split_file=d.split_file or None)
-            continue
-        if source == "garment-files":
-            from pdt.data.garments import garment_shapes
-
-            shapes += garment_shapes(d.path, seed=d.seed)
-            continue
-        count = d.num_shapes
-        if source == "characters":
-            from pdt.data.characters import character_shapes as make
-        elif source == "critters":
-            from pdt.data.characters import FEW_JOINT_KINDS, character_shapes
-
-            make, count = (lambda n, seed: character_shapes(n, seed, kinds=FEW_JOINT_KINDS)), d.num_critters
-        elif source == "garments":
-            from pdt.data.procedural_garments import garment_shapes_procedural as make
-        else:
-            make = procedural_shapes if source == "procedural" else artist_shapes
-        build = lambda make=make, count=count: make(count, d.seed)  # noqa: E731
-        # data.cache is a directory; the file name carries what the shapes depend on, so no stale reuse
-        if d.cache:
-            Path(d.cache).mkdir(parents=True, exist_ok=True)
-            shapes += cached_shapes(Path(d.cache) / f"{source}-n{count}-seed{d.seed}.npz", build)
-        else:
-            shapes += build()
-    return shapes
-
-
-def _mesh_shapes(cfg: Config, progress: bool) -> list:
-    d = cfg.data
-    root = Path(d.path)
-    paths = find_meshes(root)
-    if not paths:
-        raise PdtError(f"data.path {root}: no meshes found")
-    if d.split_file:
-        from pdt.data.splits import split_mesh_paths
-
-        part = split_mesh_paths(root, d.split_file, d.split)
-    else:
-        part = split_by_file(paths, seed=d.seed, test_fraction=d.test_fraction, val_fraction=d.val_fraction,
-                             root=root if root.is_dir() else None)[d.split]
-    cache = Path(d.cache) if d.cache else Path(tempfile.gettempdir()) / "pdt-cache"
-    cache.mkdir(parents=True, exist_ok=True)
-    shapes, _ = preprocess(part, cache, workers=max(1, d.workers), max_vertices=d.max_vertices,
-                           root=root if root.is_dir() else None, progress=progress)
-    if not shapes:
-        raise PdtError(f"data.path {root}: none of the {len(part)} {d.split} meshes passed loading and filtering")
-    return shapes
-
-
 def build_shapes(cfg: Config, progress: bool = False) -> ShapeDataset:
     d = cfg.data
     shapes = load_shapes(cfg, progress)
     scale = (d.scale_min, d.scale_max) if (d.scale_min, d.scale_max) != (1.0, 1.0) else None
     return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale,
                         reference=d.reference)
-
-
-def build_model(cfg: Config) -> torch.nn.Module:
-    """The network named by cfg.model.kind: the PDT denoiser or the feed-forward regression baseline."""
-    if cfg.model.kind == "regression":
-        return Regressor(cfg.model)
-    return Denoiser(cfg.model)  # the bare network: diffusion.precond.eps_model turns its head into eps
-
-
-def build_diffusion(cfg: Config) -> Diffusion:
-    return Diffusion(get_schedule(cfg.diffusion.schedule, cfg.diffusion.timesteps))
 
 
 def _prepare_fused_attention(report: bool) -> None:

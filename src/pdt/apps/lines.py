@@ -14,6 +14,7 @@ import numpy as np
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh
 from pdt.lines.polylines import Polyline, dedupe_points, extract_polylines
+from pdt.pipeline import sample
 
 LINE_FORMATS = (".obj", ".ply", ".json")
 DEDUPE = 0.002  # unit-box frame: points closer than this are merged before polyline extraction
@@ -51,8 +52,6 @@ def extract_lines(mesh: Mesh, *, model=None, points: np.ndarray | None = None, n
     if points is None:
         if model is None:
             raise PdtError("feature lines need a checkpoint (--checkpoint) or line points (--points-file)")
-        from pdt.api import sample
-
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", seed=seed, progress=progress)
         points, notes = res.points, list(res.notes)
         sc = model.config.sample

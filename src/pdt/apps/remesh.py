@@ -33,6 +33,7 @@ from pdt.geometry.features import feature_rank, snap_to_features
 from pdt.geometry.io import Mesh
 from pdt.geometry.qem import constrained_qem
 from pdt.geometry.weld import weld
+from pdt.pipeline import sample
 
 
 @dataclass
@@ -115,8 +116,6 @@ def remesh(mesh: Mesh, *, model=None, keypoints: np.ndarray | None = None, num_p
     if keypoints is None:
         if model is None:
             raise PdtError("remeshing needs a checkpoint (--checkpoint) or keypoints (--keypoints)")
-        from pdt.api import sample
-
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="surface", threshold=threshold,
                      min_cluster=min_cluster, seed=seed, progress=progress)
         keypoints, notes = res.structure, list(res.notes)

@@ -17,6 +17,7 @@ import numpy as np
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh
 from pdt.geometry.normalize import fit_unit_box
+from pdt.pipeline import sample
 from pdt.rigging.rig import Rig
 
 RIG_FORMATS = ("glb", "rignet", "json")
@@ -41,8 +42,6 @@ def rig(mesh: Mesh, *, model=None, joints: np.ndarray | None = None, num_points:
     if joints is None:
         if model is None:
             raise PdtError("rigging needs a checkpoint (--checkpoint) or joints (--joints)")
-        from pdt.api import sample
-
         res = sample(model, mesh, num_points=num_points, steps=steps, sga="inward", threshold=threshold,
                      min_cluster=min_cluster, seed=seed, progress=progress)
         joints, notes = res.structure, list(res.notes)

@@ -55,7 +55,7 @@ def predict(method: str, shape, models: dict, o: JointsEvalOptions) -> tuple[np.
 
     mesh = Mesh(shape.vertices, shape.faces)
     if method in ("pdt", "regression"):
-        from pdt.api import sample
+        from pdt.pipeline import sample
         from pdt.rigging.skeleton import connect_joints
 
         res = sample(models[method], mesh, num_points=o.num_points, steps=o.steps,

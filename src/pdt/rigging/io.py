@@ -15,6 +15,7 @@ import numpy as np
 
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh, atomic_write, load_mesh
+from pdt.rigging.checks import checked_weights, cycle_member, normalise_rows
 from pdt.rigging.rig import Rig
 
 __all__ = [
@@ -112,7 +113,7 @@ def read_rignet(path: str | os.PathLike, num_vertices: int | None = None) -> Rig
         if child == root_name:
             raise PdtError(f"{path}: line {lineno}: the root {root_name!r} cannot have a parent")
         parents[c] = index[parent]
-    cyc = _cycle_member(parents)
+    cyc = cycle_member(parents)
     if cyc is not None:
         raise PdtError(f"{path}: the hier lines form a cycle through joint {names[cyc]!r}")
     weights = None
@@ -134,7 +135,7 @@ def read_rignet(path: str | os.PathLike, num_vertices: int | None = None) -> Rig
                 if w < 0:
                     raise PdtError(f"{path}: line {lineno}: negative skin weight {w}")
                 weights[vid, index[name]] += w
-        weights = _normalise_rows(weights)
+        weights = normalise_rows(weights)
         deforming = (weights > 0).any(axis=0)
     return Rig(names, np.array(pos), parents, deforming, weights, meta={"root": root_name, "source": str(path)})
 
@@ -154,7 +155,7 @@ def write_rignet(path: str | os.PathLike, rig: Rig) -> Path:
     roots = np.flatnonzero(rig.parents < 0)
     if len(roots) == 0:
         raise PdtError(f"{path}: the rig has no root joint (every joint has a parent)")
-    cyc = _cycle_member(rig.parents)
+    cyc = cycle_member(rig.parents)
     if cyc is not None:
         raise PdtError(f"{path}: the rig's hierarchy has a cycle through joint {rig.names[cyc]!r}")
     root = rig.meta.get("root")
@@ -163,7 +164,7 @@ def write_rignet(path: str | os.PathLike, rig: Rig) -> Path:
     lines = [f"joints {n} {_fmt(x)} {_fmt(y)} {_fmt(z)}" for n, (x, y, z) in zip(rig.names, rig.joints)]
     lines.append(f"root {root}")
     if rig.weights is not None:
-        w = _normalise_rows(_checked_weights(path, rig))
+        w = normalise_rows(checked_weights(path, rig))
         for i, row in enumerate(w):
             nz = np.flatnonzero(row > 0)
             lines.append(" ".join([f"skin {i}"] + [f"{rig.names[k]} {_fmt(row[k])}" for k in nz]))
@@ -203,41 +204,10 @@ def _read_text(path: Path) -> str:
     return text
 
 
-def _normalise_rows(w: np.ndarray) -> np.ndarray:
-    s = w.sum(axis=1, keepdims=True)
-    return np.divide(w, s, out=np.zeros_like(w), where=s > 0)
-
-
-def _checked_weights(path: Path, rig: Rig) -> np.ndarray:
-    w = np.asarray(rig.weights, dtype=np.float64)
-    if not np.isfinite(w).all():
-        raise PdtError(f"{path}: the rig's skin weights are not finite")
-    if (w < 0).any():
-        raise PdtError(f"{path}: the rig has negative skin weights")
-    return w
-
-
 def _check_names_for_text(path: Path, rig: Rig) -> None:
     for n in rig.names:
         if not n or any(ch.isspace() for ch in n):
             raise PdtError(f"{path}: joint name {n!r} is empty or contains whitespace; RigNet files cannot hold it")
-
-
-def _cycle_member(parents: np.ndarray) -> int | None:
-    """Index of some joint on a parent cycle, or None when the parents form a forest."""
-    j = len(parents)
-    state = np.zeros(j, dtype=np.int8)  # 0 unvisited, 1 on the current path, 2 done
-    for i in range(j):
-        path, k = [], i
-        while k >= 0 and state[k] == 0:
-            state[k] = 1
-            path.append(k)
-            k = int(parents[k])
-        if k >= 0 and state[k] == 1:
-            return k
-        for p in path:
-            state[p] = 2
-    return None
 
 
 # =============================================================================================
@@ -252,7 +222,7 @@ def write_rig_json(path: str | os.PathLike, rig: Rig) -> Path:
     (names). Skin weights are not stored (use write_rignet or write_glb for them).
     """
     path = Path(path)
-    if _cycle_member(rig.parents) is not None:
+    if cycle_member(rig.parents) is not None:
         raise PdtError(f"{path}: the rig's hierarchy has a cycle")
     joints = [
         {"name": n, "position": [float(x) for x in p],
@@ -307,7 +277,7 @@ def read_rig_json(path: str | os.PathLike) -> Rig:
         if p not in index:
             raise PdtError(f"{path}: joint {names[i]!r} has unknown parent {p!r}")
         parents[i] = index[p]
-    if _cycle_member(parents) is not None:
+    if cycle_member(parents) is not None:
         raise PdtError(f"{path}: the joint parents form a cycle")
     if isinstance(doc.get("bones"), list):
         given = {tuple(b) for b in doc["bones"] if isinstance(b, list)}
@@ -367,7 +337,7 @@ def load_rigged_shape(mesh_path: str | os.PathLike, rig_path: str | os.PathLike 
     if mesh_path.suffix.lower() in (".glb", ".gltf"):
         if rig_path is not None:
             raise PdtError(f"{rig_path}: {mesh_path.name} carries its own skin; do not pass a rig file")
-        from pdt.rigging.gltf import read_gltf_skin  # (gltf imports this module's checks)
+        from pdt.rigging.gltf import read_gltf_skin
 
         return read_gltf_skin(mesh_path)
     if rig_path is None:

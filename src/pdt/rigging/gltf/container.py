@@ -11,7 +11,7 @@ import numpy as np
 
 from pdt.errors import PdtError
 from pdt.geometry.io import read_input_bytes
-from pdt.rigging.io import _cycle_member
+from pdt.rigging.checks import cycle_member
 
 
 GLB_MAGIC = b"glTF"
@@ -178,7 +178,7 @@ def node_parents(path: Path, nodes: list) -> np.ndarray:
             if parent[c] >= 0:
                 raise PdtError(f"{path}: node {c} has two parents ({parent[c]} and {i})")
             parent[c] = i
-    cyc = _cycle_member(parent)
+    cyc = cycle_member(parent)
     if cyc is not None:
         raise PdtError(f"{path}: the node hierarchy has a cycle through node {cyc}")
     return parent

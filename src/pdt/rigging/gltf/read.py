@@ -8,8 +8,8 @@ import numpy as np
 
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh
+from pdt.rigging.checks import normalise_rows
 from pdt.rigging.gltf.container import GltfDocument, node_parents, scene_nodes, world_matrices
-from pdt.rigging.io import _normalise_rows
 from pdt.rigging.rig import Rig
 
 
@@ -136,7 +136,7 @@ def read_gltf_skin(
                 sets += 1
             if sets == 0:
                 raise PdtError(f"{path}: mesh {nodes[ni]['mesh']} primitive {pi} is skinned but has no JOINTS_0/WEIGHTS_0")
-            w = _normalise_rows(w)
+            w = normalise_rows(w)
             if align_skins:
                 v = _to_reference_bind(v, w, local_to_global, skin_ibm[s], ref_bind, joint_nodes)
             verts.append(v)
@@ -246,7 +246,7 @@ def _weld(vertices, faces, weights, rel_tol):
     k = len(first)
     w = np.zeros((k, weights.shape[1]))
     np.add.at(w, labels, weights)
-    w = _normalise_rows(w)
+    w = normalise_rows(w)
     f = labels[faces]
     good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
     return vertices[first], f[good], w

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from pdt.rigging.gltf.container import CHUNK_BIN, CHUNK_JSON, COMPONENT, GLB_MAGIC, NCOMP, NORM_DIV, world_matrices
-from pdt.rigging.io import _cycle_member
+from pdt.rigging.checks import cycle_member
 
 
 def validate_glb(path: str | os.PathLike, strict_bind: bool = True) -> list[str]:
@@ -176,7 +176,7 @@ def _validate_doc(doc: dict, binary: bytes | None, strict_bind: bool) -> list[st
         for key, coll in (("mesh", "meshes"), ("skin", "skins")):
             if key in nd and not (isinstance(nd[key], int) and 0 <= nd[key] < len(doc.get(coll, []))):
                 out.append(f"nodes[{i}]: {key} {nd[key]!r} does not exist")
-    if _cycle_member(parent) is not None:
+    if cycle_member(parent) is not None:
         out.append("nodes: the node hierarchy has a cycle")
         parent[:] = -1
     for s, scene in enumerate(doc.get("scenes", [])):

@@ -10,8 +10,8 @@ import numpy as np
 
 from pdt.errors import PdtError
 from pdt.geometry.io import atomic_write
+from pdt.rigging.checks import checked_weights, cycle_member
 from pdt.rigging.gltf.container import CHUNK_BIN, CHUNK_JSON, GLB_MAGIC
-from pdt.rigging.io import _checked_weights, _cycle_member
 from pdt.rigging.rig import Rig
 
 
@@ -61,9 +61,9 @@ def write_glb(
         raise PdtError(f"{path}: the rig has no skin weights; a skinned glTF needs them")
     if rig.weights.shape[0] != len(v):
         raise PdtError(f"{path}: the rig has weights for {rig.weights.shape[0]} vertices, the mesh has {len(v)}")
-    if _cycle_member(rig.parents) is not None or not (rig.parents < 0).any():
+    if cycle_member(rig.parents) is not None or not (rig.parents < 0).any():
         raise PdtError(f"{path}: the rig's hierarchy has a cycle")
-    joint_idx, joint_w = _top4(v, rig.joints, _checked_weights(path, rig))
+    joint_idx, joint_w = _top4(v, rig.joints, checked_weights(path, rig))
 
     roots = [int(r) for r in np.flatnonzero(rig.parents < 0)]
     mesh_node = nj + 1
