@@ -118,3 +118,14 @@ def test_loss_weightings():
     assert abs(float(wp[0]) - 1.0) < 1e-3 and float(wp[3]) > 1e4
     with pytest.raises(ValueError, match="weighting"):
         d.loss(zero, x0, t, noise, weighting="snr")
+
+
+def test_cli_and_config_offer_every_sampler():
+    from pdt.cli import build_parser
+    from pdt.config import SampleConfig
+    from pdt.diffusion.samplers import SAMPLERS
+
+    sub = next(a for a in build_parser()._actions if a.dest == "verb" or getattr(a, "choices", None) and "sample" in a.choices)
+    assert tuple(sub.choices["sample"]._option_string_actions["--sampler"].choices) == SAMPLERS
+    for name in SAMPLERS:
+        SampleConfig(sampler=name).validate()

@@ -188,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--checkpoint", required=True)
     s.add_argument("-o", "--out", required=True, help="output directory")
     s.add_argument("--steps", type=STEPS, default=None, help="number of sampling steps (default: the checkpoint's, all T)")
-    s.add_argument("--sampler", choices=["ddpm", "ddim"], default=None)
+    s.add_argument("--sampler", choices=["ddpm", "ddim", "dpmpp2m"], default=None,  # pdt.diffusion.samplers.SAMPLERS
+                   help="ddpm (the paper's), ddim, or dpmpp2m (DPM-Solver++(2M)); default: the checkpoint's")
     s.add_argument("--no-sga", action="store_true", help="disable sampling gradient adjustment")
     s.add_argument("--rho", type=NON_NEGATIVE, default=None, help="SGA step size rho (default: the checkpoint's)")
     s.add_argument("--exact-sga", action="store_true", help="SGA gradient through the network (slower)")

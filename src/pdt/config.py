@@ -190,7 +190,7 @@ class TrainConfig:
 class SampleConfig:
     """Defaults used at sampling time; stored so that a checkpoint knows its task's settings."""
 
-    sampler: str = "ddpm"  # ddpm | ddim
+    sampler: str = "ddpm"  # ddpm | ddim | dpmpp2m (pdt.diffusion.samplers.SAMPLERS)
     steps: int = 0  # 0: all T steps (the paper)
     sga: str = "surface"  # surface | inward | none
     sga_rho: float = 0.05
@@ -204,7 +204,9 @@ class SampleConfig:
     line_neighbours: int = 0
 
     def validate(self) -> None:
-        _check(self.sampler in ("ddpm", "ddim"), "sample.sampler must be ddpm or ddim")
+        from pdt.diffusion.samplers import SAMPLERS
+
+        _check(self.sampler in SAMPLERS, f"sample.sampler must be one of {', '.join(SAMPLERS)}")
         _check(self.line_radius > 0 and self.line_neighbours >= 0, "sample.line_radius > 0, sample.line_neighbours >= 0")
         _check(self.steps >= 0, "sample.steps must be >= 0")
         _check(self.sga in ("surface", "inward", "none"), "sample.sga must be surface, inward or none")
