@@ -158,8 +158,11 @@ def test_rigged_loader_matches_oracle_deforming_joints(rigs):
     n = 70 if is_shared(rigs) else 2
     chars = rigged_characters(rigs, split="all")
     assert len(chars) == n
-    parts = [len(rigged_characters(rigs, split=s)) for s in ("train", "test")]
-    assert sum(parts) == n and (parts[1] > 0 or not is_shared(rigs))  # the hash split training uses (test_fraction 0.1)
+    from pdt.data.rigged import find_rigged
+
+    # the hash split training uses (test_fraction 0.1); the two fixtures both fall in train
+    parts = [len(find_rigged(rigs, s)) for s in ("train", "test")]
+    assert sum(parts) == n and (parts[1] > 0 or not is_shared(rigs))
     from pdt.geometry.normalize import fit_unit_box
     from pdt.rigging.rig import merge_close_joints
 
@@ -171,7 +174,10 @@ def test_rigged_loader_matches_oracle_deforming_joints(rigs):
         bind = trimesh.load(f"{stem}_bind.obj", process=False, force="mesh")
         norm = fit_unit_box(np.asarray(bind.vertices))
         expected, _ = merge_close_joints(norm.apply(pos), 0.0025)
-        np.testing.assert_allclose(shape.targets, expected, atol=1e-6)
+        # the bind OBJ is written with %.6f: its rounding, in the unit box, grows as the mesh is small
+        # (the fish are about 0.1 across)
+        extent = np.ptp(np.asarray(bind.vertices), axis=0).max()
+        np.testing.assert_allclose(shape.targets, expected, atol=max(1e-6, 2e-6 / extent))
         assert np.abs(shape.vertices).max() <= 0.5 + 1e-9
 
 
