@@ -111,8 +111,8 @@ def study(task: str, a) -> None:
     rows = []
     for sampler in a.samplers:
         for nfe in a.nfe:
-            if sampler != "ddpm" and nfe >= model.diffusion.T and not a.all_full:
-                continue  # at T steps DDIM and DPM-Solver++ only re-solve the ODE that DDPM samples
+            if sampler != "ddpm" and nfe > a.ode_max and not a.all_full:
+                continue  # the ODE solvers are for few steps: at many they only re-solve the ODE that DDPM samples
             sc.sampler = sampler
             scores, t0 = [], time.perf_counter()
             for item in items:
@@ -148,15 +148,21 @@ def main() -> int:
     ap.add_argument("--shapes", type=int, default=4, help="validation shapes per task")
     ap.add_argument("--nfe", type=int, nargs="+", default=[1000, 250, 100, 50, 25, 10])
     ap.add_argument("--samplers", nargs="+", default=["ddpm", "ddim", "dpmpp2m"])
-    ap.add_argument("--all-full", action="store_true", help="also run DDIM and DPM-Solver++ at T steps")
+    ap.add_argument("--ode-max", type=int, default=100, help="run DDIM and DPM-Solver++ only up to this many steps")
+    ap.add_argument("--all-full", action="store_true", help="run DDIM and DPM-Solver++ at every --nfe")
+    ap.add_argument("--shapes-per-task", nargs=2, action="append", metavar=("TASK", "K"), default=[],
+                    help="another number of validation shapes for one task (e.g. lines 2: it samples N = 4096)")
     ap.add_argument("--resolution", type=int, default=64, help="remesh: the densify grid")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--checkpoint", nargs=2, action="append", metavar=("TASK", "PATH"), default=[],
                     help="another checkpoint for a task (default: the shipped ones)")
     a = ap.parse_args()
     a.checkpoint = dict(a.checkpoint)
+    per_task = {t: int(k) for t, k in a.shapes_per_task}
     print_header("few-step sampling: quality against network evaluations on validation shapes")
+    shapes = a.shapes
     for task in a.tasks:
+        a.shapes = per_task.get(task, shapes)
         study(task, a)
     return 0
 
