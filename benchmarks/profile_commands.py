@@ -3,8 +3,9 @@ their default settings, on inputs of several face counts, run through the CLI in
 
 Inputs are procedural and built before the clock starts: an artist-like shape (remesh), a biped
 character (rig) and a garment (lines), each re-meshed densely and split at edge midpoints (which
-keeps the geometry) until it has about the requested number of faces; the table gives the count
-reached. Each command runs once under cProfile; a stage's time is the cumulative time of the
+keeps the geometry, 4x the faces a level) until it has at least half the requested number of faces,
+and on to the level nearest it within 1.5x; the table gives the count reached (the PASS/FAIL line
+names the input it judged). Each command runs once under cProfile; a stage's time is the cumulative time of the
 function(s) that do it (a stage inside another, such as a denoiser step inside sampling, is
 counted in both; the rows are not meant to add up), and "wall" is the whole command, profiler
 included (its overhead is small here: the work is in torch, numpy and C++ extensions). Targets
@@ -55,7 +56,7 @@ STAGES = {
 
 def subdivided(vertices: np.ndarray, faces: np.ndarray, target: int) -> tuple[np.ndarray, np.ndarray]:
     v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
-    while len(f) * 4 <= target * 1.5:
+    while len(f) < target / 2 or len(f) * 4 <= target * 1.5:  # at least half the target, at most 1.5x where a level allows
         v, f = trimesh.remesh.subdivide(v, f)
     return v, f
 
