@@ -82,7 +82,8 @@ def test_pdt_rig_without_checkpoint(unseen_characters, tmp_path):
 
 def test_pdt_lines_without_checkpoint(tmp_path):
     """The shipped model finds the seams of unseen procedural garments with its defaults: through the
-    CLI on one, and on four (API) it beats the sharp-edge baseline's mean F@0.02."""
+    CLI on one, and on four (API) the network's points alone beat the sharp-edge baseline's mean
+    F@0.02; the default pipeline (with the mesh's own boundaries) does better still."""
     from pdt.lines.baselines import sharp_edge_lines
 
     garments = [garment_shapes_procedural(1, UNSEEN + s)[0] for s in (3, 4, 5, 6)]
@@ -97,15 +98,18 @@ def test_pdt_lines_without_checkpoint(tmp_path):
     pts, _ = load_points_ply(out.with_suffix(".points.ply"))
     f_cli = line_metrics(pts, g.targets, (0.02,))["F@0.02"]  # the garment is in the unit box already
     model = api.load(builtin_checkpoint("lines"))
-    ours, sharp = [], []
+    ours, net, sharp = [], [], []
     for g in garments:
         res = api.extract_lines(model, Mesh(g.vertices, g.faces))
         ours.append(line_metrics(res.points, g.targets, (0.02,))["F@0.02"])
+        net.append(line_metrics(res.network_points, g.targets, (0.02,))["F@0.02"])
         base = sharp_edge_lines(g.vertices, g.faces, angle_deg=30.0, samples=2048, rng=0)
         sharp.append(line_metrics(base, g.targets, (0.02,))["F@0.02"])
-    print(f"F@0.02 pdt {np.round(ours, 3)} (CLI {f_cli:.3f}), sharp {np.round(sharp, 3)}")
+    print(f"F@0.02 pdt {np.round(ours, 3)} (CLI {f_cli:.3f}), network alone {np.round(net, 3)}, "
+          f"sharp {np.round(sharp, 3)}")
     assert abs(f_cli - ours[2]) < 1e-6  # the CLI and the API agree (same seed, same defaults)
-    assert np.mean(ours) >= 0.5 and np.mean(ours) > np.mean(sharp) + 0.05, (ours, sharp)
+    assert np.mean(net) >= 0.5 and np.mean(net) > np.mean(sharp) + 0.05, (net, sharp)
+    assert np.mean(ours) > np.mean(net), (ours, net)
 
 
 def test_another_tasks_checkpoint_is_refused(unseen_characters, tmp_path):

@@ -116,13 +116,13 @@ def _lines(a: argparse.Namespace) -> int:
     given = load_points(a.points_file) if a.points_file else None
     model = task_model(a, "lines") if given is None else None
     res = api.extract_lines(model, mesh, points=given, num_points=a.points, steps=a.steps, seed=a.seed,
-                            progress=not a.quiet)
+                            progress=not a.quiet, boundary=False if a.no_boundary else None)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     api.save_lines(res, out, pp)
     closed = sum(pl.closed for pl in res.polylines)
     print(f"{len(res.raw_points)} points -> {len(res.points)} line points -> {len(res.polylines)} polylines "
-          f"({closed} closed); wrote {out} and {pp}")
+          f"({closed} closed, {res.boundary_polylines} of them the mesh's own boundaries); wrote {out} and {pp}")
     return 0
 
 
@@ -264,6 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
     ln.add_argument("--points", type=POINTS, default=None, help="reference points N (default: the checkpoint's)")
     ln.add_argument("--steps", type=STEPS, default=None)
     ln.add_argument("--seed", type=SEED, default=0)
+    ln.add_argument("--no-boundary", action="store_true", help=(
+        "the network's points alone; by default the mesh's open boundaries (and non-manifold edges) are taken "
+        "from the mesh itself as exact polylines and the network places the seams"))
     ln.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     ln.add_argument("--quiet", action="store_true")
     ln.set_defaults(fn=_lines)

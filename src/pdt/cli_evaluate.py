@@ -108,14 +108,25 @@ def _evaluate_lines(a: argparse.Namespace) -> int:
 
     report = Path(a.out)
     check_paths(inputs=[a.data, a.checkpoint], files=_report_files(report))
+    if not a.data and not a.procedural:
+        raise PdtError("give --data (GarmentCode garments) and/or --procedural N (unseen procedural garments)")
+    if a.procedural and a.procedural_seed == 0:
+        raise PdtError("--procedural-seed 0 is the training garments' seed (data.seed); pick another")
     model = _model(a.checkpoint, "lines", a)
-    shapes = garment_shapes(a.data, seed=a.seed)[: a.limit]
+    shapes = garment_shapes(a.data, seed=a.seed) if a.data else []
+    if a.procedural:
+        from pdt.data.procedural_garments import garment_shapes_procedural
+
+        shapes += garment_shapes_procedural(a.procedural, seed=a.procedural_seed)
+    shapes = shapes[: a.limit]
+    source = ", ".join(x for x in (str(a.data) if a.data else "", f"{a.procedural} procedural garments of seed "
+                                   f"{a.procedural_seed}" if a.procedural else "") if x)
     methods = (["pdt"] if model else []) + list(a.baseline or ["sharp"])
     o = LinesEvalOptions(points=a.points or [model.config.data.num_points if model else 2048], steps=a.steps,
                          seed=a.seed)
     with OutputSet() as tx:
         tx.mkdir(report.parent)
-        means = evaluate(shapes, methods, model, o, report, progress=not a.quiet, source=str(a.data))
+        means = evaluate(shapes, methods, model, o, report, progress=not a.quiet, source=source)
     print(report.read_text())
     print(f"wrote {report} and {report.with_suffix('.csv')} ({len(shapes)} garments, methods {', '.join(means)})")
     return 0
@@ -197,9 +208,14 @@ def add_evaluate_parser(sub) -> None:
         "Extract the feature lines of every GarmentCode garment in --data with PDT (given --checkpoint, at each "
         "--points N: the density test) and the classical sharp-edge baseline, and write a markdown report with "
         "a per-shape CSV beside it."))
-    el.add_argument("--data", required=True, help="folder of garments (*_sim_segmentation.txt beside each mesh)")
+    el.add_argument("--data", default=None, help="folder of garments (*_sim_segmentation.txt beside each mesh)")
+    el.add_argument("--procedural", type=integer(0, 10000), default=0, metavar="N",
+                    help="also evaluate N procedural garments of --procedural-seed (never 0, the training seed)")
+    el.add_argument("--procedural-seed", type=SEED, default=2001)
     el.add_argument("--checkpoint", default=None, help="a lines checkpoint")
-    el.add_argument("--baseline", action="append", choices=["sharp"], help="classical baselines (default: sharp)")
+    el.add_argument("--baseline", action="append", choices=["sharp", "boundary"], help=(
+        "classical baselines (default: sharp): sharp = boundary, sharp and crest edges; boundary = the open and "
+        "non-manifold edges alone"))
     el.add_argument("--points", type=POINTS, nargs="+", default=None,
                     help="PDT reference-point counts, e.g. 2048 4096 8192 (default: the checkpoint's)")
     el.add_argument("-o", "--out", required=True, help="REPORT.md (REPORT.csv is written beside it)")

@@ -202,6 +202,9 @@ class SampleConfig:
     # line_radius (unit-box frame; pdt.apps.lines.density_filter). 0: keep every point (the paper).
     line_radius: float = 0.01
     line_neighbours: int = 0
+    # feature lines: take the mesh's open boundaries (and non-manifold edges) from the mesh itself and
+    # let the network place the seams (pdt.lines.boundary); False: the network's points alone
+    line_boundary: bool = True
 
     def validate(self) -> None:
         from pdt.diffusion.samplers import SAMPLERS

@@ -55,6 +55,23 @@ def evaluate_shape_outputs(shape, methods: list[str], model, o: LinesEvalOptions
                 m = line_metrics(res.points, shape.targets, o.tolerances)
                 out[f"pdt@{n}"] = dict(m, **{"#points": float(len(res.points)), "#polylines": float(len(res.polylines))})
                 points[f"pdt@{n}"] = res.points
+                if res.boundary_polylines:  # the same sample, the network's points alone (no mesh boundaries)
+                    net = res.network_points
+                    m = line_metrics(net, shape.targets, o.tolerances)
+                    n_lines = len(extract_polylines(net)) if len(net) > 1 else 0
+                    out[f"pdt-net@{n}"] = dict(m, **{"#points": float(len(net)), "#polylines": float(n_lines)})
+                    points[f"pdt-net@{n}"] = net
+        elif method == "boundary":
+            from pdt.geometry.normalize import fit_unit_box
+            from pdt.lines.boundary import boundary_chains, resample_chain
+
+            norm = fit_unit_box(shape.vertices)
+            chains = [norm.apply(c) for c in boundary_chains(shape.vertices, shape.faces)]
+            total = sum(float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum()) for c in chains)
+            pts = norm.undo(np.concatenate([resample_chain(c, total / 2048) for c in chains])) if total > 0 else np.zeros((0, 3))
+            out["boundary"] = dict(line_metrics(pts, shape.targets, o.tolerances),
+                                   **{"#points": float(len(pts)), "#polylines": float(len(chains))})
+            points["boundary"] = pts
         elif method == "sharp":
             pts = sharp_edge_lines(shape.vertices, shape.faces, angle_deg=o.sharp_angle, samples=2048, rng=o.seed)
             m = line_metrics(pts, shape.targets, o.tolerances) if len(pts) else line_metrics(
@@ -63,7 +80,7 @@ def evaluate_shape_outputs(shape, methods: list[str], model, o: LinesEvalOptions
             out["sharp"] = dict(m, **{"#points": float(len(pts)), "#polylines": float(len(lines))})
             points["sharp"] = pts
         else:
-            raise PdtError(f"unknown lines method {method!r}; use pdt or sharp")
+            raise PdtError(f"unknown lines method {method!r}; use pdt, sharp or boundary")
     return out, points
 
 
@@ -118,5 +135,7 @@ def _markdown(means, names, n, o: LinesEvalOptions, csv_name: str, source: str) 
     body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in names) + " |\n" for m, v in means.items())
     return (f"# Feature-line evaluation ({n} garments{', ' + source if source else ''})\n\nConventions: {CONVENTIONS} "
             f"Ground truth: 2048 samples on the seams and boundary loops. pdt@N: PDT with N reference points "
-            f"(surface SGA), points deduplicated within 0.002. sharp: boundaries + dihedral > {o.sharp_angle:g} deg "
-            f"+ crest edges. Per-shape values: {csv_name}.\n\n" + head + body)
+            f"(surface SGA), points deduplicated within 0.002, with the mesh's own boundaries taken from the mesh "
+            f"where the checkpoint's sample.line_boundary is on (pdt-net@N: the same sample, the network's points "
+            f"alone). boundary: the mesh's open and non-manifold edges alone, 2048 samples by length. sharp: "
+            f"boundaries + dihedral > {o.sharp_angle:g} deg + crest edges. Per-shape values: {csv_name}.\n\n" + head + body)
