@@ -11,9 +11,10 @@ import real_data
 TESTS = Path(__file__).parent
 DATA_WORDS = re.compile(r"shared|SHARED|LOWPOLY|RIGS|GARMENTS|has_shared|\.\./shared|data not found")
 SKIP = re.compile(r"skipif\(|pytest\.skip\(|importorskip\(")
-# Skips that stay, each for a finding about particular shared characters (too large to copy) that
-# no committed fixture shows; see tests/data/README.md.
-KNOWN = {"test_rig_io.py: needs_rigs = pytest.mark.skipif(not has_shared(\"rigs\"), reason=f\"shared rig data not found at {RIGS}\")"}
+# Skips allowed to stay: none. The findings about particular shared characters that no committed
+# fixture shows (rigid parts, NaN weights, several skins, a scaled bind frame) are tested on tiny
+# synthetic GLBs (tests/gltf_faults.py) instead.
+KNOWN: set[str] = set()
 
 
 def data_skips() -> set[str]:

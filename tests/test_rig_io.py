@@ -25,10 +25,8 @@ from pdt.rigging.io import (
 )
 from pdt.rigging.rig import Rig
 
-from real_data import SHARED, has_shared, is_shared, manifest, roots
-
-RIGS = SHARED / "rigs"
-needs_rigs = pytest.mark.skipif(not has_shared("rigs"), reason=f"shared rig data not found at {RIGS}")
+import gltf_faults
+from real_data import is_shared, manifest, roots
 
 
 # ---------------------------------------------------------------------------------------------
@@ -214,29 +212,76 @@ def test_gltf_skin_matches_oracle_for_all_characters(tmp_path, rigs):
     assert not failures, "\n".join(failures)
 
 
-@needs_rigs
-def test_gltf_skin_oracle_findings():
-    """What the oracle revealed: rigid (unskinned) parts below joints are part of the bind mesh;
-    NaN weights occur; a second skin can live in another bind frame (align_skins fixes it)."""
-    stag = RIGS / "quaternius_glb/animals_pack/Stag.glb"
-    with_horns, _ = read_gltf_skin(stag)
-    without, _ = read_gltf_skin(stag, rigid_parts=False)
-    assert len(without.faces) < len(with_horns.faces) == 3667
-    _, bee = read_gltf_skin(RIGS / "quaternius_glb/platformer_game_pack/Bee.glb")
-    assert bee.meta["nan_weights"] == 12
-    # several skins, identical inverse bind matrices: alignment changes nothing
-    char = RIGS / "quaternius_glb/platformer_game_pack/Character.glb"
-    a, ra = read_gltf_skin(char, weld=False)
-    b, _ = read_gltf_skin(char, weld=False, align_skins=True)
-    assert len(ra.meta["skins"]) == 4
-    np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-12)
-    # the gun of Enemy_2Legs_Gun is stored in a bind frame scaled 7.6x: aligned, it shrinks
-    gun = RIGS / "quaternius_glb/cyberpunk_pack/Enemy_2Legs_Gun.glb"
-    raw, rig = read_gltf_skin(gun, weld=False)
-    al, _ = read_gltf_skin(gun, weld=False, align_skins=True)
+# What the oracle revealed about particular shared characters, on tiny synthetic GLBs
+# (tests/gltf_faults.py) so every clone runs them.
+
+
+def test_gltf_rigid_parts_below_joints_are_part_of_the_bind_mesh(tmp_path):
+    """Quaternius Stag: its horns are an unskinned mesh node below the head joint, and belong to
+    the bind mesh (rigidly bound); a prop at the scene root, below no joint, does not."""
+    path = gltf_faults.rigid_part_glb(tmp_path / "horned.glb")
+    assert validate_glb(path, strict_bind=False) == []
+    body_faces = 12 * len(gltf_faults.NAMES)  # one box per joint
+    with_horn, _ = read_gltf_skin(path)
+    without, _ = read_gltf_skin(path, rigid_parts=False)
+    assert len(without.faces) == body_faces < len(with_horn.faces) == body_faces + 12
+    raw, rig = read_gltf_skin(path, weld=False)
+    assert raw.vertices.shape == (8 * len(gltf_faults.NAMES) + 8, 3)
+    horn = raw.vertices[-8:]  # placed by the head joint's bind matrix and the node's own offset
+    want, _ = gltf_faults.box(gltf_faults.JOINTS[2] + gltf_faults.RIGID_OFFSET, gltf_faults.HALF / 2)
+    np.testing.assert_allclose(horn, want, atol=1e-6)
+    np.testing.assert_array_equal(rig.weights[-8:], np.eye(len(gltf_faults.NAMES))[[2] * 8])
+
+
+def test_gltf_nan_weights_are_counted(tmp_path):
+    """Quaternius Bee: NaN skin weights occur. They count as 0; meta["nan_weights"] counts the
+    vertices with any NaN weight (per weight set), not the NaN values; a vertex left with no
+    finite weight keeps a zero row."""
+    clean = gltf_faults.write_character(tmp_path / "clean.glb", gltf_faults.body(), gltf_faults.one_skin())
+    assert read_gltf_skin(clean)[1].meta["nan_weights"] == 0
+    path = gltf_faults.nan_weights_glb(tmp_path / "nan.glb")
+    _, rig = read_gltf_skin(path)
+    assert rig.meta["nan_weights"] == gltf_faults.NAN_VERTICES == 5  # 7 NaN values in 5 vertices
+    assert np.isfinite(rig.weights).all()
+    _, raw = read_gltf_skin(path, weld=False)
+    spine = raw.weights[8:16]  # the spine box: 0.7 spine + 0.3 hips, NaN in its first 5 vertices
+    np.testing.assert_array_equal(spine[:3], [[0, 1, 0, 0]] * 3)  # hips weight NaN: spine only
+    np.testing.assert_array_equal(spine[3:5], np.zeros((2, 4)))  # both NaN: a zero row
+    np.testing.assert_allclose(spine[5:], [[0.3, 0.7, 0, 0]] * 3, atol=1e-7)
+
+
+def test_gltf_several_skins_with_the_same_bind_matrices(tmp_path):
+    """Quaternius Character: the body is split over several mesh nodes, one skin each, all with
+    the same inverse bind matrices (one skin lists the joints in another order): all skins are
+    read, and align_skins moves no vertex."""
+    path = gltf_faults.many_skins_glb(tmp_path / "skins.glb")
+    assert validate_glb(path, strict_bind=False) == []
+    a, ra = read_gltf_skin(path, weld=False)
+    b, rb = read_gltf_skin(path, weld=False, align_skins=True)
+    assert ra.meta["skins"] == [0, 1, 2]
+    assert ra.names == gltf_faults.NAMES and ra.parents.tolist() == gltf_faults.PARENTS
+    assert a.vertices.shape == (8 * len(gltf_faults.NAMES), 3)
+    np.testing.assert_allclose(a.vertices, b.vertices, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(a.faces, b.faces)
+    np.testing.assert_array_equal(ra.weights, rb.weights)
+
+
+def test_gltf_second_skin_in_a_scaled_bind_frame(tmp_path):
+    """Quaternius Enemy_2Legs_Gun: the gun's skin lives in a bind frame scaled 7.6x (its inverse
+    bind matrices compensate, so it is valid glTF): kept as stored, the mesh is far larger than
+    the skeleton; align_skins brings the gun back to where skinning puts it."""
+    path, gun = gltf_faults.scaled_skin_glb(tmp_path / "gun.glb")
+    assert validate_glb(path, strict_bind=False) == []
+    raw, rig = read_gltf_skin(path, weld=False)
+    al, _ = read_gltf_skin(path, weld=False, align_skins=True)
+    assert rig.meta["skins"] == [0, 1]
+    np.testing.assert_allclose(rig.joints, gltf_faults.JOINTS, atol=1e-6)  # from skin 0, the first
     ext = lambda v: np.ptp(v, axis=0).max()
     joint_ext = ext(rig.joints)
-    assert ext(raw.vertices) > 4 * joint_ext and ext(al.vertices) < 2.5 * joint_ext
+    assert ext(raw.vertices) > 4 * joint_ext and ext(al.vertices) < 1.5 * joint_ext
+    np.testing.assert_allclose(raw.vertices[-8:], gun * gltf_faults.SCALE, atol=1e-5)
+    np.testing.assert_allclose(al.vertices[-8:], gun, atol=1e-6)
+    np.testing.assert_array_equal(al.vertices[:-8], raw.vertices[:-8])  # skin 0 is the reference
 
 
 def test_gltf_reader_errors(tmp_path, skinned):
