@@ -1,6 +1,6 @@
-"""Every checkpoint shipped in pdt/checkpoints loads into today's modules and gives the output it gave
-at git tag probes-last (the last commit with the removed probes and with the schedule inside the
-network): the tensor names map onto the modules, the removed config keys they carry at their defaults
+"""Every checkpoint shipped in pdt/checkpoints loads into today's modules and gives its pinned output
+(for those trained before it, the output at git tag probes-last: the last commit with the removed
+probes and with the schedule inside the network): the tensor names map onto the modules, the removed config keys they carry at their defaults
 are dropped (another value is refused), and the ref-precond wrapper equals its formula written out."""
 import json
 import math
@@ -25,12 +25,16 @@ from pdt.models.denoiser import Denoiser
 CHECKPOINTS = Path(pdt.__file__).parent / "checkpoints"
 NAMES = ["joints-tiny", "lines-tiny", "remesh-tiny"]
 
-# api.sample(model, MESH, num_points=128, steps=5, seed=11) at git tag probes-last (b7020aa), CPU
-# float32: points 0, 1 and 77, the mean point and sum |points| (input frame). Rerunning that commit
-# with the same call reproduces them; the code since gives them bit for bit on the same machine.
+# api.sample(model, MESH, num_points=128, steps=5, seed=11), CPU float32: points 0, 1 and 77, the mean
+# point and sum |points| (input frame). lines-tiny and remesh-tiny: at git tag probes-last (b7020aa);
+# rerunning that commit with the same call reproduces them, and the code since gives them bit for bit
+# on the same machine. joints-tiny was retrained after the probes were removed (2026-12-21, 8000
+# steps): pinned from the code of its commit. (The first shipped joints model, at probes-last, gave
+# points 0 [0.0044155, 0.039579, -0.1915058] and sum |points| 41.80915.)
+RETRAINED_AFTER_REMOVAL = {"joints-tiny"}  # their stored configs never had the removed keys
 PINNED = {
-    "joints-tiny": ([[0.0044155, 0.039579, -0.1915058], [0.0086311, 0.0855579, 0.1124592],
-                     [0.033381, -0.1931953, -0.0682815]], [0.0284433, 0.035609, -0.092016], 41.80915),
+    "joints-tiny": ([[0.0068465, 0.0149554, -0.1856679], [0.0138018, 0.0734444, 0.1079554],
+                     [0.0327094, -0.1996655, -0.0686391]], [0.0284938, 0.0319972, -0.0919562], 40.79317),
     "lines-tiny": ([[0.1309103, -0.1064614, -0.23283], [0.1447621, 0.0370348, 0.0988426],
                     [-0.0021807, -0.236257, -0.0377766]], [0.0215117, 0.0228376, -0.0988092], 58.45321),
     "remesh-tiny": ([[0.1443518, -0.1141146, -0.348683], [0.1499791, 0.0911403, 0.1765627],
@@ -54,12 +58,15 @@ def test_every_shipped_checkpoint_is_pinned():
 @pytest.mark.parametrize("name", NAMES)
 def test_shipped_checkpoint_loads_into_the_plain_modules(name):
     """Its stored config carries the removed keys at their defaults (so loading exercises the drop),
-    and its EMA tensor names are exactly the bare network's state dict (load_weights is strict)."""
+    unless it was trained after their removal, and its EMA tensor names are exactly the bare network's state dict (load_weights is strict)."""
     with safe_open(str(_path(name)), framework="pt") as f:
         stored = json.loads(f.metadata()["config"])
     for section, keys in REMOVED_KEYS.items():
         for key, default in keys.items():
-            assert stored[section][key] == default
+            if name in RETRAINED_AFTER_REMOVAL:
+                assert key not in stored[section]
+            else:
+                assert stored[section][key] == default
     model = api.load(_path(name))
     assert type(model.denoiser) is Denoiser and model.config.model.output == "ref-precond"
     ema = {k[len("ema."):] for k in load_file(str(_path(name))) if k.startswith("ema.")}
@@ -67,7 +74,7 @@ def test_shipped_checkpoint_loads_into_the_plain_modules(name):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_shipped_output_is_what_it_was_at_probes_last(name):
+def test_shipped_output_is_pinned(name):
     out = api.sample(api.load(_path(name)), _mesh(), num_points=128, steps=5, seed=11)
     rows, mean, abs_sum = PINNED[name]
     assert np.allclose(out.points[[0, 1, 77]], rows, atol=2e-5), out.points[[0, 1, 77]]
