@@ -9,7 +9,7 @@ joints: val = the `val` part of a fixed split of rigged characters (--data, --sp
         threshold x min cluster size; scored by IoU / precision / recall at 0.1 and 0.05.
 lines:  val = --procedural unseen procedural garments (seed --procedural-seed; the 12 shared
         GarmentCode garments are the test set and are never read here); grid = the density
-        filter (keep a line point with at least K others within R, see pdt.apps.lines); scored by
+        filter (keep a line point with at least K others within R, see pdt.lines.app); scored by
         F at 0.01 and 0.02.
 
 Prints one table per (N, steps) and the best setting by the mean of the two headline scores, and
@@ -63,7 +63,7 @@ def joints_scores(pts, shape, setting):
 
 
 def lines_scores(pts, shape, setting):
-    from pdt.apps.lines import density_filter, dedupe_points
+    from pdt.lines.app import density_filter, dedupe_points
     from pdt.evaluation.line_metrics import line_metrics
 
     radius, k = setting

@@ -1,5 +1,5 @@
 """How many keypoints lie at corners: the evidence behind `pdt remesh`'s corner filter and its
-smooth-input rule (pdt.apps.remesh.CORNER_SHARE).
+smooth-input rule (pdt.remesh.app.CORNER_SHARE).
 
 For each input, PDT's reference points (N = --points, as `pdt.sample` draws them) are feature-snapped
 at --radius and clustered (threshold 0.015, at least 3 points: the shipped checkpoint's), with no
@@ -25,11 +25,11 @@ import trimesh  # noqa: E402
 
 from _common import print_header  # noqa: E402
 from feature_snap import dense_of  # noqa: E402
-from pdt.apps.remesh import CORNER_SHARE  # noqa: E402
+from pdt.remesh.app import CORNER_SHARE  # noqa: E402
 from pdt.data.artist import find_meshes, load_artist_mesh  # noqa: E402
-from pdt.evaluation.remesh_eval import oracle_reference  # noqa: E402
+from pdt.remesh.baselines import oracle_reference  # noqa: E402
 from pdt.geometry.clustering import cluster  # noqa: E402
-from pdt.geometry.features import feature_rank, snap_to_features  # noqa: E402
+from pdt.remesh.features import feature_rank, snap_to_features  # noqa: E402
 from pdt.geometry.io import Mesh, load_mesh  # noqa: E402
 from pdt.geometry.normalize import fit_unit_box  # noqa: E402
 

@@ -11,7 +11,7 @@ gravestoneCrossLarge`, `lowpoly_extra/quaternius/crops_pack/Carrot`). The rule:
   each of three pools (lowpoly Kenney, lowpoly Quaternius, lowpoly_extra) by a salted hash and takes
   16, 16 and 12 names for test, then as many for val; every other mesh is train.
 Run: python benchmarks/draw_lowpoly_split.py ../shared/data > src/pdt/data/splits/lowpoly-v1.json
-(tests/test_splits.py checks that the committed file is what this rule draws)."""
+(tests/data/test_splits.py checks that the committed file is what this rule draws)."""
 from __future__ import annotations
 
 import csv

@@ -30,14 +30,14 @@ import numpy as np  # noqa: E402
 
 from _common import print_header  # noqa: E402
 import pdt  # noqa: E402
-from pdt.apps.remesh import snap_to_vertices  # noqa: E402
+from pdt.remesh.app import snap_to_vertices  # noqa: E402
 from pdt.data.artist import find_meshes, load_artist_mesh  # noqa: E402
 from pdt.evaluation.metrics import keypoint_recovery  # noqa: E402
-from pdt.evaluation.remesh_eval import oracle_reference  # noqa: E402
+from pdt.remesh.baselines import oracle_reference  # noqa: E402
 from pdt.errors import PdtError  # noqa: E402
 from pdt.geometry.clustering import cluster  # noqa: E402
 from pdt.geometry.densify import densify  # noqa: E402
-from pdt.geometry.features import feature_rank, snap_to_features  # noqa: E402
+from pdt.remesh.features import feature_rank, snap_to_features  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 

@@ -52,7 +52,7 @@ def remesh_shapes(a):
 
 
 def remesh_run(model, item, steps, seed):
-    from pdt.apps.remesh import remesh
+    from pdt.remesh.app import remesh
     from pdt.evaluation.metrics import keypoint_recovery
 
     _, artist, dense = item
@@ -84,7 +84,7 @@ def lines_shapes(a):
 
 
 def lines_run(model, item, steps, seed):
-    from pdt.apps.lines import extract_lines
+    from pdt.lines.app import extract_lines
     from pdt.evaluation.line_metrics import line_metrics
 
     _, shape = item

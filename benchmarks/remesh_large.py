@@ -1,4 +1,4 @@
-"""Remeshing a 2M-face input: time and peak memory of `pdt.apps.remesh.remesh` from given keypoints
+"""Remeshing a 2M-face input: time and peak memory of `pdt.remesh.app.remesh` from given keypoints
 (the keypoints are the vertices of a coarse sphere; the dense input is a 2M-face UV sphere), and of
 the feature snapping that `pdt remesh` applies to a model's transformed points (--snap-points
 surface samples, as many as the reference points).
@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "src"))
-from pdt.apps.remesh import remesh  # noqa: E402
+from pdt.remesh.app import remesh  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 
@@ -43,7 +43,7 @@ def main() -> None:
     for note in r.notes:
         print(f"note: {note}")
     if a.snap_points:
-        from pdt.geometry.features import snap_to_features
+        from pdt.remesh.features import snap_to_features
         from pdt.geometry.sampling import sample_surface
 
         pts = sample_surface(dense.vertices, dense.faces, a.snap_points, np.random.default_rng(0))[0]

@@ -1,16 +1,16 @@
-"""Where the tests find real meshes: the tiny CC0 copies committed under tests/data (always there),
+"""Where the tests find real meshes: the tiny CC0 copies committed under tests/fixtures (always there),
 plus ../shared/data beside the repository when it is present.
 
 A test of an invariant over real data is parametrised over `roots(kind)`: its `fixtures` case runs on
 every clone, its `shared` case only where ../shared/data exists. No case skips for want of data.
-tests/data/README.md names the source and licence of every committed file."""
+tests/fixtures/README.md names the source and licence of every committed file."""
 import csv
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-FIXTURES = Path(__file__).parent / "data"
+FIXTURES = Path(__file__).parent / "fixtures"
 SHARED = Path(__file__).parents[2] / "shared" / "data"
 
 
@@ -20,7 +20,7 @@ def has_shared(kind: str) -> bool:
 
 
 def roots(kind: str) -> list:
-    """pytest params over the data folders of `kind` ('lowpoly' or 'rigs'): tests/data/<kind>
+    """pytest params over the data folders of `kind` ('lowpoly' or 'rigs'): tests/fixtures/<kind>
     (id 'fixtures') and, when present, ../shared/data/<kind> (id 'shared')."""
     out = [pytest.param(FIXTURES / kind, id="fixtures")]
     if has_shared(kind):

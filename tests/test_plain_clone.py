@@ -1,6 +1,6 @@
 """A plain clone (no ../shared beside it) runs the real-data tests too: none skips for want of data.
 
-Real-data tests are parametrised over `real_data.roots(...)` (tests/data always, ../shared/data when
+Real-data tests are parametrised over `real_data.roots(...)` (tests/fixtures always, ../shared/data when
 present), so a missing shared folder removes cases but skips none. This counts the skips that
 could still depend on the shared folder: skip markers and pytest.skip calls whose line names it."""
 import re
@@ -19,12 +19,12 @@ KNOWN: set[str] = set()
 
 def data_skips() -> set[str]:
     found = set()
-    for path in sorted(TESTS.glob("*.py")):
-        if path.name == Path(__file__).name:
+    for path in sorted(TESTS.rglob("*.py")):
+        if path.name == Path(__file__).name or real_data.FIXTURES in path.parents:
             continue
         for line in path.read_text().splitlines():
             if SKIP.search(line) and DATA_WORDS.search(line):
-                found.add(f"{path.name}: {line.strip()}")
+                found.add(f"{path.relative_to(TESTS)}: {line.strip()}")
     return found
 
 

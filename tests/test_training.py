@@ -136,7 +136,7 @@ def test_ddp_two_processes_end_identical(tmp_path):
 def test_training_sources(tmp_path):
     from pdt.training import load_shapes
 
-    lowpoly = Path(__file__).parent / "data" / "lowpoly"  # CC0 meshes committed as fixtures (tests/data/README.md)
+    lowpoly = Path(__file__).parent / "fixtures" / "lowpoly"  # CC0 meshes committed as fixtures (tests/fixtures/README.md)
     art = load_shapes(load_config("tiny", ["data.source=artist-procedural", "data.num_shapes=3"]))
     assert len(art) == 3 and all(len(s.targets) >= 8 for s in art)
     cfg = load_config("tiny", ["data.source=artist-procedural+meshes", "data.num_shapes=2",

@@ -1,5 +1,6 @@
-"""The public functions: `train`, `load`, `sample`, `remesh`, `rig`, `extract_lines`, and the writers of
-their results (`write_transform`, `save_remesh`, `save_rig`, `save_lines`). The CLI calls only these.
+"""The public functions: `train`, `export`, `load`, `sample`, `remesh`, `rig`, `extract_lines`, the writers of
+their results (`write_transform`, `save_remesh`, `save_rig`, `save_lines`) and the pictures of them
+(`view`, `render`). The CLI's verbs call these.
 
 `load`, `sample` and the model container live in `pdt.pipeline` (below the applications) and are
 re-exported here; `train` imports the trainer only when called, so inference never loads it.
@@ -11,31 +12,32 @@ from pathlib import Path
 
 import numpy as np
 
-from pdt.apps.lines import LINE_FORMATS, extract_lines as _extract
-from pdt.apps.remesh import remesh as _remesh
-from pdt.apps.rig import rig as _rig, rig_format
 from pdt.config import Config, load_config
 from pdt.geometry.io import Mesh, load_mesh
+from pdt.lines.app import LINE_FORMATS, extract_lines as _extract
 from pdt.pipeline import PDTModel, Transform, check_sample_options, load, sample
+from pdt.remesh.app import remesh as _remesh
+from pdt.rigging.app import rig as _rig, rig_format
 
-__all__ = ["LINE_FORMATS", "PDTModel", "Transform", "check_sample_options", "extract_lines", "load", "remesh",
-           "rig", "rig_format", "sample", "save_lines", "save_remesh", "save_rig", "train", "write_transform"]
+__all__ = ["LINE_FORMATS", "PDTModel", "Transform", "check_sample_options", "export", "extract_lines", "load",
+           "remesh", "render", "rig", "rig_format", "sample", "save_lines", "save_remesh", "save_rig", "train", "view",
+           "write_transform"]
 
 
 def remesh(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
-    """Remesh a dense mesh (see `pdt.apps.remesh.remesh`); `model` None needs keypoints=..."""
+    """Remesh a dense mesh (see `pdt.remesh.app.remesh`); `model` None needs keypoints=..."""
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _remesh(mesh, model=model, **kwargs)
 
 
 def rig(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
-    """Rig a character mesh (see `pdt.apps.rig.rig`); `model` None needs joints=..."""
+    """Rig a character mesh (see `pdt.rigging.app.rig`); `model` None needs joints=..."""
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _rig(mesh, model=model, **kwargs)
 
 
 def extract_lines(model: "PDTModel | None", shape: Mesh | str | Path, **kwargs):
-    """Feature lines of a garment mesh (see `pdt.apps.lines.extract_lines`); `model` None needs points=..."""
+    """Feature lines of a garment mesh (see `pdt.lines.app.extract_lines`); `model` None needs points=..."""
     mesh = shape if isinstance(shape, Mesh) else load_mesh(shape)
     return _extract(mesh, model=model, **kwargs)
 
@@ -95,8 +97,8 @@ def save_remesh(res, out: Path, keypoints_path: Path) -> list[Path]:
 
 def save_rig(res, out: Path, fmt: str | None, joints_path: Path) -> list[Path]:
     """Write a rig result, all or nothing: the rig to `out` (GLB, RigNet text + OBJ, or JSON; see
-    `pdt.apps.rig.write_rig`), its joints to `joints_path` (PLY). Returns the rig's files, then the joints'."""
-    from pdt.apps.rig import write_rig
+    `pdt.rigging.app.write_rig`), its joints to `joints_path` (PLY). Returns the rig's files, then the joints'."""
+    from pdt.rigging.app import write_rig
     from pdt.geometry.io import OutputSet, save_points_ply
 
     out, joints_path = Path(out), Path(joints_path)
@@ -119,3 +121,39 @@ def save_lines(res, out: Path, points_path: Path) -> list[Path]:
         save_points_ply(points_path, res.points)
         write_polylines(out, res.polylines)
     return [out, points_path]
+
+
+def export(checkpoint: str | Path, out: str | Path, overrides: list[str] | None = None, *, half: bool = False,
+           recipe: str = "", data: str = "") -> Path:
+    """Write the EMA weights of a training checkpoint, with its config (changed by `overrides`), to `out`
+    (see `pdt.checkpoint.export_weights`); all or nothing."""
+    from pdt.checkpoint import export_weights
+    from pdt.geometry.io import OutputSet
+
+    with OutputSet() as tx:
+        tx.mkdir(Path(out).parent)
+        return export_weights(checkpoint, out, overrides or [], half=half, recipe=recipe, data=data)
+
+
+def view(files: list[str | Path], out: str | Path, *, layout: str = "side", title: str | None = None) -> Path:
+    """One self-contained HTML page showing pdt outputs (see `pdt.viz.viewer.view`); all or nothing."""
+    from pdt.geometry.io import OutputSet
+    from pdt.viz.viewer import view as _view
+
+    with OutputSet() as tx:
+        tx.mkdir(Path(out).parent)
+        return _view(files, out, layout=layout, title=title)
+
+
+def render(files: list[str | Path], out: str | Path, *, view: str = "iso", size: str = "800x600",
+           layout: str = "side", x0: bool = False, fit: str = "final", compare: bool = False) -> Path:
+    """A PNG (or a trajectory GIF) of pdt outputs; with `compare`, one panel per file side by side
+    (see `pdt.viz.render`); all or nothing."""
+    from pdt.geometry.io import OutputSet
+    from pdt.viz.render import compare as _compare, render as _render
+
+    with OutputSet() as tx:
+        tx.mkdir(Path(out).parent)
+        if compare:
+            return _compare([(Path(f).name, [f]) for f in files], out, view=view, size=size)
+        return _render(files, out, view=view, size=size, layout=layout, x0=x0, fit=fit)

@@ -199,7 +199,7 @@ class SampleConfig:
     threshold: float = 0.02  # clustering radius tau (unit-box frame)
     min_cluster: int = 1
     # feature lines: keep a transformed point only with at least line_neighbours others within
-    # line_radius (unit-box frame; pdt.apps.lines.density_filter). 0: keep every point (the paper).
+    # line_radius (unit-box frame; pdt.lines.app.density_filter). 0: keep every point (the paper).
     line_radius: float = 0.01
     line_neighbours: int = 0
     # feature lines: take the mesh's open boundaries (and non-manifold edges) from the mesh itself and

@@ -1,7 +1,7 @@
 """The inference pipeline below the applications: the model container, model and diffusion
 construction, `load` (checkpoint -> model) and `sample` (one shape -> transformed points).
 
-The applications (`pdt.apps`), the trainer, evaluation and `pdt.api` all import this module; it
+The applications (`pdt.remesh.app`, `pdt.rigging.app`, `pdt.lines.app`), the trainer, evaluation and `pdt.api` all import this module; it
 imports none of them, so no import runs back up.
 """
 from __future__ import annotations

@@ -42,7 +42,7 @@ def evaluate_shape(shape, methods: list[str], model, o: LinesEvalOptions) -> dic
 
 def evaluate_shape_outputs(shape, methods: list[str], model, o: LinesEvalOptions):
     """(method -> metrics, method -> predicted line points)."""
-    from pdt.apps.lines import extract_lines
+    from pdt.lines.app import extract_lines
     from pdt.lines.baselines import sharp_edge_lines
     from pdt.lines.polylines import extract_polylines
 

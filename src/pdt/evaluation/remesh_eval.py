@@ -32,8 +32,9 @@ from pdt.evaluation.report import write_report
 from pdt.evaluation.metrics import CONVENTIONS, chamfer, keypoint_recovery, mmd_cov_1nna
 from pdt.geometry.densify import densify
 from pdt.geometry.io import Mesh
-from pdt.geometry.qem import qem
 from pdt.geometry.sampling import sample_surface
+from pdt.remesh.baselines import (cvt_remesh, isotropic_remesh, oracle_keypoints, qem_remesh, refsnap_keypoints,
+                                  voxel_remesh)
 
 BASELINES = ("qem", "isotropic", "voxel", "cvt", "artist", "oracle", "refsnap")
 METRICS = ("CD", "MMD", "COV", "1-NNA", "V", "F", "artist_recall", "artist_precision")
@@ -52,7 +53,7 @@ class EvalOptions:
     figures: int = 3  # comparison pictures (input and every method) for the first K shapes
     threshold: float | None = None  # clustering radius of pdt and oracle (None: the checkpoint's, else 0.02)
     min_cluster: int | None = None  # their minimum cluster size (None: the checkpoint's, else 1)
-    feature_snap: float | None = None  # pdt's feature snapping radius (None: pdt.apps.remesh.FEATURE_SNAP)
+    feature_snap: float | None = None  # pdt's feature snapping radius (None: pdt.remesh.app.FEATURE_SNAP)
     corners: bool = True  # pdt and refsnap keep only keypoints at corners (pdt.remesh's `corners`)
 
 
@@ -65,38 +66,6 @@ def _measure(out: Mesh, dense: Mesh, artist_vertices: np.ndarray, o: EvalOptions
     return m
 
 
-def isotropic_remesh(mesh: Mesh, target_faces: int, iterations: int = 10) -> Mesh:
-    """Isotropic remeshing to about `target_faces` faces: equilateral triangles of edge h cover area A
-    with F = 4 A / (sqrt(3) h^2) faces; up to three corrections of h from the face count reached."""
-    import gpytoolbox
-
-    area = float(_area(mesh))
-    h = np.sqrt(4 * area / (np.sqrt(3) * max(target_faces, 4)))
-    best = None
-    for _ in range(4):  # corrections of h from the face count reached; keep the closest
-        v, f = gpytoolbox.remesh_botsch(mesh.vertices, mesh.faces.astype(np.int32), i=iterations, h=h)
-        if best is None or abs(len(f) - target_faces) < abs(len(best[1]) - target_faces):
-            best = (v, f)
-        if abs(len(f) - target_faces) <= 0.1 * target_faces:
-            break
-        h *= np.sqrt(len(f) / max(target_faces, 4))
-    return Mesh(np.asarray(best[0], dtype=np.float64), np.asarray(best[1], dtype=np.int64))
-
-
-def cvt_remesh(mesh: Mesh, target_faces: int) -> Mesh:
-    """ACVD clustering (pyacvd) into target_faces / 2 vertices (a closed mesh has F ~ 2 V)."""
-    try:
-        import pyacvd
-        import pyvista
-    except ImportError:
-        raise PdtError("the cvt baseline needs the cvt extra: pip install 'pdt[cvt]'") from None
-    faces = np.hstack([np.full((len(mesh.faces), 1), 3), mesh.faces]).ravel()
-    clus = pyacvd.Clustering(pyvista.PolyData(mesh.vertices, faces))
-    clus.cluster(max(4, target_faces // 2))
-    out = clus.create_mesh()
-    return Mesh(np.asarray(out.points, dtype=np.float64), np.asarray(out.faces).reshape(-1, 4)[:, 1:].astype(np.int64))
-
-
 def clustering_options(model, o: EvalOptions) -> tuple[float, int]:
     """(threshold, min_cluster) of pdt and oracle: the options', else the checkpoint's, else the defaults."""
     from pdt.config import SampleConfig
@@ -104,43 +73,6 @@ def clustering_options(model, o: EvalOptions) -> tuple[float, int]:
     sc = model.config.sample if model is not None else SampleConfig()
     return (o.threshold if o.threshold is not None else sc.threshold,
             o.min_cluster if o.min_cluster is not None else sc.min_cluster)
-
-
-def oracle_keypoints(dense: Mesh, artist_vertices: np.ndarray, threshold: float, min_cluster: int,
-                     num_points: int, seed: int = 0) -> np.ndarray:
-    """The keypoints PDT would predict with a perfect denoiser: `num_points` reference points sampled
-    on the input (as `pdt.sample` samples them, same seed), each moved exactly to F(ref), its nearest
-    artist vertex, then clustered with `threshold` and `min_cluster`. Artist vertices that too few
-    reference points map to are lost here whatever the network does."""
-    from pdt.geometry.clustering import cluster
-    from pdt.matching import match
-
-    x0 = match(oracle_reference(dense, num_points, seed), artist_vertices)[0]
-    return cluster(x0, threshold, min_cluster).centroids
-
-
-def refsnap_keypoints(dense: Mesh, threshold: float, min_cluster: int, o: EvalOptions) -> np.ndarray:
-    """The keypoints of the pipeline without a network: the reference points `pdt.sample` would draw,
-    feature-snapped and clustered exactly as `pdt.remesh` treats the transformed points."""
-    from pdt.apps.remesh import FEATURE_SNAP, snapped_clusters
-    from pdt.geometry.normalize import fit_unit_box
-
-    radius = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP
-    return snapped_clusters(oracle_reference(dense, o.num_points, o.seed), dense, fit_unit_box(dense.vertices),
-                            radius, threshold, min_cluster, o.corners)[0]
-
-
-def oracle_reference(mesh: Mesh, num_points: int, seed: int = 0) -> np.ndarray:
-    """The reference points `pdt.sample` draws on `mesh` with this seed (input coordinates)."""
-    from pdt.geometry.normalize import fit_unit_box
-
-    norm = fit_unit_box(mesh.vertices)  # pdt.sample samples in its unit-box frame
-    return norm.undo(sample_surface(norm.apply(mesh.vertices), mesh.faces, num_points, np.random.default_rng(seed))[0])
-
-
-def _area(mesh: Mesh) -> float:
-    a, b, c = (mesh.vertices[mesh.faces[:, k]] for k in range(3))
-    return 0.5 * float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum())
 
 
 def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> dict[str, dict[str, float]]:
@@ -159,7 +91,7 @@ def densify_artist(artist: Mesh, resolution: int) -> Mesh:
 
 def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptions):
     """(method -> metrics, the densified input, method -> output mesh)."""
-    from pdt.apps.remesh import remesh
+    from pdt.remesh.app import remesh
 
     rng = np.random.default_rng(o.seed)
     dense = densify_artist(artist, o.resolution)
@@ -173,20 +105,17 @@ def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptio
         kp = oracle_keypoints(dense, artist.vertices, threshold, min_cluster, o.num_points, o.seed)
         outputs["oracle"] = remesh(dense, keypoints=kp, max_error=o.max_error).mesh
     if "refsnap" in methods:
-        outputs["refsnap"] = remesh(dense, keypoints=refsnap_keypoints(dense, threshold, min_cluster, o),
-                                    max_error=o.max_error).mesh
+        kp = refsnap_keypoints(dense, threshold, min_cluster, o.num_points, o.seed, o.feature_snap, o.corners)
+        outputs["refsnap"] = remesh(dense, keypoints=kp, max_error=o.max_error).mesh
     target = len(next((outputs[m] for m in ("pdt", "oracle") if m in outputs), artist).faces)
     if "qem" in methods:
-        r = qem(dense.vertices, dense.faces, target_faces=target)
-        outputs["qem"] = Mesh(r.vertices, r.faces)
+        outputs["qem"] = qem_remesh(dense, target)
     if "isotropic" in methods:
         outputs["isotropic"] = isotropic_remesh(dense, target)
     if "cvt" in methods:
         outputs["cvt"] = cvt_remesh(dense, target)
     if "voxel" in methods:
-        coarse = Mesh(*densify(dense.vertices, dense.faces, resolution=o.voxel_resolution))
-        r = qem(coarse.vertices, coarse.faces, target_faces=target) if len(coarse.faces) > target else None
-        outputs["voxel"] = Mesh(r.vertices, r.faces) if r is not None else coarse
+        outputs["voxel"] = voxel_remesh(dense, target, o.voxel_resolution)
     if "artist" in methods:
         outputs["artist"] = artist
     return {name: _measure(mesh, dense, artist.vertices, o, rng) for name, mesh in outputs.items()}, dense, outputs
@@ -233,7 +162,7 @@ def _fmt(k: str, v: float) -> str:
 def _markdown(means: dict, n: int, o: EvalOptions, csv_name: str, model=None) -> str:
     head = "| method | " + " | ".join(METRICS) + " |\n|---|" + "---|" * len(METRICS) + "\n"
     body = "".join(f"| {m} | " + " | ".join(_fmt(k, v[k]) for k in METRICS) + " |\n" for m, v in means.items())
-    from pdt.apps.remesh import FEATURE_SNAP
+    from pdt.remesh.app import FEATURE_SNAP
 
     threshold, min_cluster = clustering_options(model, o)
     snap = o.feature_snap if o.feature_snap is not None else FEATURE_SNAP

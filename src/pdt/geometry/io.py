@@ -25,11 +25,12 @@ from pdt.geometry.files import (
 )
 from pdt.geometry.mesh import MAX_COORDINATE, Mesh
 from pdt.geometry.obj import ObjRecords, read_obj, read_obj_records
-from pdt.geometry.ply import PLY_TYPES, load_points_ply, parse_ply_header, read_ply_header, save_points_ply
+from pdt.geometry.ply import (PLY_TYPES, load_points_ply, parse_ply_header, read_ply_header, read_ply_tables,
+                              save_points_ply)
 
 __all__ = [
     "MESH_SUFFIXES", "POINT_SUFFIXES", "SAVE_MESH_SUFFIXES", "MAX_COORDINATE", "Mesh", "load_mesh", "save_mesh",
-    "ObjRecords", "read_obj", "read_obj_records", "PLY_TYPES", "parse_ply_header", "read_ply_header",
+    "ObjRecords", "read_obj", "read_obj_records", "PLY_TYPES", "parse_ply_header", "read_ply_header", "read_ply_tables",
     "load_points_ply", "save_points_ply", "check_input_file", "read_input_bytes", "temporary_path",
     "remove_stale_temporaries", "OutputSet", "make_folder", "atomic_write",
 ]

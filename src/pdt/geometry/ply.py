@@ -1,7 +1,8 @@
-"""PLY files: pdt's one PLY header parser (`parse_ply_header`, `read_ply_header`), which every
-reader of PLY files in pdt goes through (`load_mesh`, `load_points_ply`, `pdt.lines.polyline_io`,
-`pdt.viz.file_layers`), and the point files pdt writes and reads back (`save_points_ply`,
-`load_points_ply`: a vertex element with any scalar properties, ASCII or binary).
+"""PLY files: pdt's one PLY header parser (`parse_ply_header`, `read_ply_header`) and one body reader
+(`read_ply_tables`), which every reader of PLY files in pdt goes through (`load_mesh`,
+`load_points_ply`, `pdt.lines.polyline_io`, `pdt.viz.file_layers`; faces are read by trimesh), and
+the point files pdt writes and reads back (`save_points_ply`, `load_points_ply`: a vertex element
+with any scalar properties, ASCII or binary).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pdt.errors import PdtError
 from pdt.geometry.files import atomic_write, read_input_bytes
 from pdt.geometry.mesh import MAX_COORDINATE
 
-__all__ = ["PLY_TYPES", "parse_ply_header", "read_ply_header", "load_points_ply", "save_points_ply"]
+__all__ = ["PLY_TYPES", "parse_ply_header", "read_ply_header", "read_ply_tables", "load_points_ply", "save_points_ply"]
 
 PLY_TYPES = {
     "char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4", "uint": "u4",
@@ -66,6 +67,42 @@ def read_ply_header(path: str | os.PathLike, allow_lists: bool = True):
     return parse_ply_header(path, read_input_bytes(path), allow_lists)
 
 
+def read_ply_tables(path: str | os.PathLike, elements: int | None = None,
+                    allow_lists: bool = False) -> dict[str, np.ndarray]:
+    """pdt's one PLY body reader: the first `elements` elements of the file (None: all), each a
+    structured array of its scalar properties (ASCII or binary, native byte order), by element name.
+    The elements read must have no list properties (`allow_lists` lets later, unread ones have
+    them). A body shorter than the header declares, or rows that do not parse, is a PdtError."""
+    path = Path(path)
+    fmt, declared, body = read_ply_header(path, allow_lists)
+    tables: dict[str, np.ndarray] = {}
+    rows = [r.split() for r in body.decode("ascii", errors="replace").split("\n") if r.strip()] \
+        if fmt == "ascii" else None
+    offset = 0
+    for name, count, props in declared[:elements]:
+        if not props:
+            raise PdtError(f"{path}: PLY element {name!r} has no properties")
+        dtype = np.dtype([(p, PLY_TYPES[t]) for p, t in props])
+        try:
+            if fmt == "ascii":
+                chunk = rows[offset:offset + count]
+                if len(chunk) != count or any(len(r) < len(props) for r in chunk):
+                    raise ValueError(f"expected {count} lines of {len(props)} values for element {name!r}")
+                table = np.array([tuple(r[: len(props)]) for r in chunk], dtype=dtype) if count else np.zeros(0, dtype)
+                offset += count
+            else:
+                dtype = dtype.newbyteorder("<" if fmt == "binary_little_endian" else ">")
+                size = count * dtype.itemsize
+                if len(body) < offset + size:
+                    raise ValueError(f"the file is truncated in element {name!r} ({len(body) - offset} bytes of {size})")
+                table = np.frombuffer(body, dtype=dtype, count=count, offset=offset)
+                offset += size
+        except (ValueError, TypeError) as exc:
+            raise PdtError(f"{path}: truncated or corrupt PLY; cannot read its {name} element ({exc})") from None
+        tables[name] = table.astype(table.dtype.newbyteorder("="))
+    return tables
+
+
 def load_points_ply(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Read the vertex element of a PLY file (ASCII or binary, any scalar properties).
 
@@ -73,30 +110,15 @@ def load_points_ply(path: str | os.PathLike) -> tuple[np.ndarray, dict[str, np.n
     array in its stored dtype. Reads back exactly what `save_points_ply` writes.
     """
     path = Path(path)
-    fmt, elements, body = read_ply_header(path)
+    _, elements, _ = read_ply_header(path)
     if not elements or elements[0][0] != "vertex":
         raise PdtError(f"{path}: the first PLY element must be 'vertex'")
-    _, count, props = elements[0]
-    names = [name for name, _ in props]
+    names = [name for name, _ in elements[0][2]]
     if not {"x", "y", "z"} <= set(names):
         raise PdtError(f"{path}: vertex element lacks x, y, z properties")
-    dtype = np.dtype([(name, PLY_TYPES[t]) for name, t in props])
-    try:
-        if fmt == "ascii":
-            lines = body.decode("ascii").split("\n")
-            rows = [line.split() for line in lines if line.strip()][:count]
-            table = np.array([tuple(r[: len(props)]) for r in rows], dtype=dtype) if count else np.zeros(0, dtype)
-            if len(table) != count:
-                raise ValueError(f"expected {count} vertex lines, found {len(table)}")
-        else:
-            dtype = dtype.newbyteorder("<" if fmt == "binary_little_endian" else ">")
-            if len(body) < count * dtype.itemsize:
-                raise ValueError(f"file is truncated ({len(body)} bytes of {count * dtype.itemsize})")
-            table = np.frombuffer(body, dtype=dtype, count=count)
-    except (ValueError, TypeError, UnicodeDecodeError) as exc:
-        raise PdtError(f"{path}: truncated or corrupt PLY; cannot read its vertices ({exc})") from None
+    table = read_ply_tables(path, elements=1, allow_lists=True)["vertex"]
     points = np.stack([table[c].astype(np.float64) for c in "xyz"], axis=1)
-    extra = {n: table[n].astype(table[n].dtype.newbyteorder("=")) for n in names if n not in ("x", "y", "z")}
+    extra = {n: table[n] for n in names if n not in ("x", "y", "z")}
     if not np.isfinite(points).all():
         raise PdtError(f"{path}: points have NaN or infinite coordinates")
     if len(points) and np.abs(points).max() > MAX_COORDINATE:

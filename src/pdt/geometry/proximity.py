@@ -3,7 +3,7 @@
 Closest points come from fcpw's BVH (single precision, vectorised and multi-threaded). fcpw replaced
 libigl's AABB tree for closest points because SGA queries every guided sampling step: on a
 20,480-face sphere, 2048 queries took 33-38 ms with libigl and 11-14 ms with fcpw (measured side by
-side; `tests/test_geometry_proximity.py` checks the two agree).
+side; `tests/geometry/test_geometry_proximity.py` checks the two agree).
 
 Inside tests mean "generalised winding number above 0.5" (libigl's fast winding number), which is
 robust to holes, overlapping parts and self-intersections. libigl rebuilds its tree on every call,

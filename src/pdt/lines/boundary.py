@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 
 from pdt.data.garments import chain_edges
 from pdt.lines.baselines import feature_edges
+from pdt.lines.polylines import resample_polyline
 
 BOUNDARY_RADIUS = 0.005  # unit-box frame: network points this close to a boundary give way to it
 
@@ -26,17 +27,10 @@ def boundary_chains(vertices: np.ndarray, faces: np.ndarray) -> list[np.ndarray]
 
 
 def resample_chain(points: np.ndarray, spacing: float) -> np.ndarray:
-    """Points along a chain (k, 3) at a uniform arc-length spacing, both ends included (a closed
-    chain's repeated end once)."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    total = float(cum[-1])
-    if total <= 0:
-        return points[:1].copy()
-    n = max(1, int(np.ceil(total / spacing)))
-    closed = np.array_equal(points[0], points[-1])
-    at = np.linspace(0.0, total, n + 1)[: n if closed else n + 1]
-    return np.stack([np.interp(at, cum, points[:, d]) for d in range(3)], axis=1)
+    """Points along a chain (k, 3) no farther apart than `spacing` along it, both ends included (a
+    closed chain, which repeats its first point, gives that point once)."""
+    closed = len(points) > 2 and np.array_equal(points[0], points[-1])
+    return resample_polyline(points[:-1] if closed else points, closed, spacing, at_most=True)
 
 
 def merge_boundary(points: np.ndarray, chains: list[np.ndarray], spacing: float,

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pdt.errors import PdtError
-from pdt.geometry.io import PLY_TYPES, atomic_write, read_input_bytes, read_obj_records, read_ply_header
+from pdt.geometry.io import atomic_write, read_input_bytes, read_obj_records, read_ply_tables
 from pdt.lines.polylines import Polyline
 
 POLYLINE_SUFFIXES = (".obj", ".ply", ".json")
@@ -155,32 +155,7 @@ def _read_obj(path: Path) -> list[Polyline]:
 
 
 def _read_ply(path: Path) -> list[Polyline]:
-    fmt, elements, body = read_ply_header(path, allow_lists=False)
-    elements = [(name, count, [(p, PLY_TYPES[t]) for p, t in props]) for name, count, props in elements]
-    tables = {}
-    offset = 0
-    rows = body.decode("ascii", errors="replace").split("\n") if fmt == "ascii" else None
-    for name, count, props in elements:
-        if not props:
-            raise PdtError(f"{path}: PLY element {name!r} has no properties")
-        dtype = np.dtype([(p, t) for p, t in props])
-        try:
-            if fmt == "ascii":
-                chunk = [r.split() for r in rows[offset:offset + count]]
-                if len(chunk) != count or any(len(r) < len(props) for r in chunk):
-                    raise ValueError(f"expected {count} lines of {len(props)} values for element {name!r}")
-                table = np.array([tuple(r[: len(props)]) for r in chunk], dtype=dtype) if count else np.zeros(0, dtype)
-                offset += count
-            else:
-                dtype = dtype.newbyteorder("<" if fmt == "binary_little_endian" else ">")
-                size = count * dtype.itemsize
-                if len(body) < offset + size:
-                    raise ValueError(f"file is truncated in element {name!r}")
-                table = np.frombuffer(body, dtype=dtype, count=count, offset=offset)
-                offset += size
-        except (ValueError, TypeError) as exc:
-            raise PdtError(f"{path}: cannot read PLY element ({exc})") from None
-        tables[name] = table
+    tables = read_ply_tables(path)
     if "vertex" not in tables or not {"x", "y", "z"} <= set(tables["vertex"].dtype.names):
         raise PdtError(f"{path}: PLY has no vertex element with x, y, z")
     vt = tables["vertex"]

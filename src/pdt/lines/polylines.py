@@ -247,9 +247,10 @@ def line_spacing(points: np.ndarray, k: int = 8) -> float:
     return float(np.median(d[:, k]) / max(1.0, k / 2))
 
 
-def resample_polyline(points: np.ndarray, closed: bool, spacing: float) -> np.ndarray:
+def resample_polyline(points: np.ndarray, closed: bool, spacing: float, at_most: bool = False) -> np.ndarray:
     """Points at a uniform arc-length spacing (as close to `spacing` as a whole number of segments
-    allows) along an ordered polyline; an open one keeps both ends, a closed one its first point."""
+    allows, or with `at_most` no farther apart than `spacing`) along an ordered polyline; an open one
+    keeps both ends, a closed one its first point (and at least three)."""
     q = _check_points(points, "resample_polyline: points")
     spacing = _check_length(spacing, "resample_polyline: spacing", allow_zero=False)
     if len(q) < 2:
@@ -260,7 +261,7 @@ def resample_polyline(points: np.ndarray, closed: bool, spacing: float) -> np.nd
     total = s[-1]
     if total == 0:
         return q[:1]
-    count = max(1, int(round(total / spacing)))
+    count = max(1, int(np.ceil(total / spacing) if at_most else round(total / spacing)))
     if closed:
         count = max(count, 3)
         t = np.linspace(0.0, total, count, endpoint=False)

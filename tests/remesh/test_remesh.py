@@ -10,16 +10,16 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from pdt.apps.remesh import remesh, snap_to_vertices
+from pdt.remesh.app import remesh, snap_to_vertices
 from pdt.errors import PdtError
 import pdt.api as pdt_api
 from pdt.geometry.io import load_mesh, load_points_ply
 
 
-SRC = Path(__file__).parents[1] / "src"
+SRC = Path(__file__).parents[2] / "src"
 # The CC0 meshes these tests read (Kenney's castle door and banner, the cushioned bench) are
-# committed under tests/data/lowpoly: the same files as in ../shared/data/lowpoly, at the same paths.
-LOWPOLY = Path(__file__).parent / "data" / "lowpoly"
+# committed under tests/fixtures/lowpoly: the same files as in ../shared/data/lowpoly, at the same paths.
+LOWPOLY = Path(__file__).parents[1] / "fixtures" / "lowpoly"
 
 
 def pdt(*args):
@@ -140,7 +140,7 @@ def test_cli_evaluate_remesh(trained_tiny, tmp_path):
 
 def test_oracle_keypoints_are_the_artist_vertices_that_enough_points_reach(trained_tiny):
     from pdt import api
-    from pdt.evaluation.remesh_eval import oracle_keypoints, oracle_reference
+    from pdt.remesh.baselines import oracle_keypoints, oracle_reference
     from pdt.geometry.densify import densify
     from pdt.geometry.io import Mesh
 

@@ -12,7 +12,7 @@ from safetensors.torch import save_file
 
 from pdt.geometry.io import load_points_ply
 
-SRC = Path(__file__).parents[1] / "src"
+SRC = Path(__file__).parents[2] / "src"
 SMALL = ["data.num_shapes=2", "data.num_points=64", "model.width=32", "model.depth=1", "model.heads=4",
          "model.pvcnn_channels=[8]", "model.pvcnn_resolutions=[4]", "train.batch_size=2", "train.steps=2"]
 

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from pdt.cli_batch import default_shard, select_shard, shard_spec
+from pdt.cli.batch import default_shard, select_shard, shard_spec
 from pdt.errors import PdtError
 from pdt.geometry.io import Mesh, save_mesh
 
-SRC = Path(__file__).parents[1] / "src"
+SRC = Path(__file__).parents[2] / "src"
 FAST = ["--steps", "2", "--quiet"]
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pdt.cli_checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, check_paths, integer, real
+from pdt.cli.checks import NON_NEGATIVE, POINTS, POSITIVE, SEED, STEPS, check_paths, integer, real
 from pdt.errors import PdtError
 from pdt.geometry.io import OutputSet
 
@@ -132,7 +132,7 @@ def _evaluate_lines(a: argparse.Namespace) -> int:
     return 0
 
 
-def add_evaluate_parser(sub) -> None:
+def add_parser(sub) -> None:
     """Add the `evaluate` verb and its three tasks to the `pdt` subparsers `sub`."""
     e = sub.add_parser("evaluate", help="evaluate against baselines", description="Evaluate a task against baselines.")
     esub = e.add_subparsers(dest="task", required=True)

@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from pdt.cli_checks import POINTS, POSITIVE, SEED, STEPS, check_paths, integer, real
+from pdt.cli.checks import POINTS, POSITIVE, SEED, STEPS, check_paths, integer, real
 from pdt.errors import PdtError
 from pdt.geometry.io import MESH_SUFFIXES, POINT_SUFFIXES
 
@@ -207,7 +207,7 @@ def _reason(exc: BaseException, src: Path) -> str:
 def _batch(a: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from pdt.cli_common import task_model
+    from pdt.cli.common import task_model
     from pdt.geometry.io import remove_stale_temporaries
 
     task, out = a.task, Path(a.out)
@@ -260,7 +260,7 @@ def _batch(a: argparse.Namespace) -> int:
     return 1 if (total or counts)["FAILED"] else 0
 
 
-def add_batch_parser(sub) -> None:
+def add_parser(sub) -> None:
     """Add the `batch` verb and its three tasks to the `pdt` subparsers `sub`."""
     b = sub.add_parser("batch", help="remesh, rig or extract lines of many files", description=(
         "Run remesh, rig or lines over many inputs with the model loaded once. Each input's outputs go to "

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from pdt.apps.remesh import remesh, snap_to_vertices
+from pdt.remesh.app import remesh, snap_to_vertices
 from pdt.errors import PdtError
-from pdt.geometry.features import face_planes, feature_rank, snap_to_features
+from pdt.remesh.features import face_planes, feature_rank, snap_to_features
 from pdt.geometry.io import Mesh
 
 
@@ -54,7 +54,7 @@ def test_feature_rank_tells_corners_creases_flats_and_far_points_apart(cube):
 
 
 def test_large_meshes_are_represented_by_faces_drawn_by_area(cube, monkeypatch):
-    import pdt.geometry.features as features
+    import pdt.remesh.features as features
 
     v, f = cube
     corner = np.array([0.5, -0.5, 0.5])
@@ -129,13 +129,13 @@ def _stand_in_model(monkeypatch, mesh, unit_points):
     points (unit-box frame)."""
     from types import SimpleNamespace
 
-    import pdt.apps.remesh
+    import pdt.remesh.app
     from pdt.geometry.normalize import fit_unit_box
 
     norm = fit_unit_box(mesh.vertices)
     stand_in = SimpleNamespace(points=norm.undo(unit_points), structure=norm.undo(unit_points[:3]), notes=[],
                                normalization=norm)
-    monkeypatch.setattr(pdt.apps.remesh, "sample", lambda *a, **k: stand_in)
+    monkeypatch.setattr(pdt.remesh.app, "sample", lambda *a, **k: stand_in)
     return SimpleNamespace(config=SimpleNamespace(sample=SimpleNamespace(threshold=0.015, min_cluster=3)))
 
 
@@ -197,7 +197,7 @@ def test_cli_feature_snap(cube, tmp_path):
     save_mesh(tmp_path / "cube.obj", Mesh(v, f))
     corners = CORNERS
     save_points_ply(tmp_path / "kp.ply", corners * 0.94)  # 0.03 inside along each axis
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[2] / "src"))
 
     def run(*args):
         return subprocess.run([sys.executable, "-m", "pdt.cli", "remesh", str(tmp_path / "cube.obj"), "--keypoints",
@@ -215,11 +215,11 @@ def test_cli_feature_snap(cube, tmp_path):
 
 def test_refsnap_keypoints_find_the_corners_of_a_box(cube):
     """The no-network control of the evaluation: reference points snapped and clustered."""
-    from pdt.evaluation.remesh_eval import EvalOptions, refsnap_keypoints
+    from pdt.remesh.baselines import refsnap_keypoints
 
     v, f = cube
-    kp = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048))
+    kp = refsnap_keypoints(Mesh(v, f), 0.015, 3, num_points=2048)
     corners = CORNERS
     assert len(kp) == 8 and np.linalg.norm(kp[:, None] - corners[None], axis=2).min(axis=0).max() < 1e-6
-    off = refsnap_keypoints(Mesh(v, f), 0.015, 3, EvalOptions(num_points=2048, feature_snap=0.0))
+    off = refsnap_keypoints(Mesh(v, f), 0.015, 3, num_points=2048, feature_snap=0.0)
     assert len(off) == 0 or np.linalg.norm(off[:, None] - corners[None], axis=2).min(axis=0).max() > 1e-3

@@ -2,7 +2,7 @@
 the output stays within the bound of its input (two-sided Hausdorff), keeps its pieces and crosses no
 faces the input did not, even when the keypoints leave whole parts uncovered.
 
-The sweep runs over every low-poly mesh (the CC0 copies in tests/data on every clone, and every mesh of
+The sweep runs over every low-poly mesh (the CC0 copies in tests/fixtures on every clone, and every mesh of
 ../shared/data/lowpoly where it is present), raw and densified, with hostile keypoints: only the
 artist's vertices of the upper half of the shape (the failure the guarantee exists for: the network
 covering one part and QEM collapsing the other into it). Each output is measured again here with
@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pdt.apps.remesh import MAX_ERROR, remesh
+from pdt.remesh.app import MAX_ERROR, remesh
 from pdt.errors import PdtError
 from pdt.geometry.densify import densify
-from pdt.geometry.fidelity import _distances, components, hausdorff, self_intersections
+from pdt.remesh.fidelity import _distances, components, hausdorff, self_intersections
 from pdt.geometry.io import Mesh, load_mesh
 from pdt.geometry.weld import weld
 from real_data import FIXTURES, is_shared, roots
@@ -74,7 +74,7 @@ def test_guarantee_on_every_raw_lowpoly_mesh(lowpoly):
 
 @pytest.mark.parametrize("lowpoly", roots("lowpoly"))
 def test_guarantee_on_densified_lowpoly_meshes(lowpoly):
-    """All of tests/data; every DENSIFIED_EVERY-th shared mesh (every one with PDT_FULL_SWEEP=1:
+    """All of tests/fixtures; every DENSIFIED_EVERY-th shared mesh (every one with PDT_FULL_SWEEP=1:
     about 12 minutes on 2 cores)."""
     every = 1 if os.environ.get("PDT_FULL_SWEEP") == "1" or not is_shared(lowpoly) else DENSIFIED_EVERY
     rows = _sweep(lowpoly, densified=True, every=every)
@@ -100,7 +100,7 @@ def test_gravestone_keeps_its_base_with_the_shipped_model(tmp_path):
     from pdt import api
     from pdt.checkpoints import builtin_checkpoint
 
-    # Kenney's CC0 gravestone, committed under tests/data (the same file as ../shared/data/lowpoly's)
+    # Kenney's CC0 gravestone, committed under tests/fixtures (the same file as ../shared/data/lowpoly's)
     path = FIXTURES / "lowpoly" / "kenney" / "Graveyard_Kit_0.2" / "gravestoneCrossLarge.glb"
     mesh = load_mesh(path)
     model = api.load(builtin_checkpoint("remesh"))

@@ -355,7 +355,7 @@ def test_bad_input(assets, tmp_path, monkeypatch, capsys, build, needle):
                                           "--seed")])
 def test_entry_point(tmp_path, argv, needle):
     """The same contract through a real process: argparse's own errors exit 1, not 2, in one line."""
-    src = Path(__file__).parents[1] / "src"
+    src = Path(__file__).parents[2] / "src"
     r = subprocess.run([sys.executable, "-m", "pdt.cli", *argv], capture_output=True, text=True, cwd=tmp_path,
                        env=dict(os.environ, PYTHONPATH=str(src)), timeout=120)
     lines = [s for s in r.stderr.splitlines() if s.strip()]

@@ -60,7 +60,7 @@ def test_subdivide_keeps_surface_and_vertices():
 
 
 def test_winding_shipped_mesh():
-    # Kenney's CC0 castle door, committed under tests/data (the same file as ../shared/data/lowpoly's)
+    # Kenney's CC0 castle door, committed under tests/fixtures (the same file as ../shared/data/lowpoly's)
     shape = load_artist_mesh(FIXTURES / "lowpoly" / "kenney" / "Castle_Kit_1.0" / "door.glb")  # unit box, 114 vertices
     v, f = densify(shape.vertices, shape.faces, resolution=64)
     _check_valid(v, f)

@@ -24,7 +24,7 @@ def _watertight_shipped(lowpoly, n=4):
 @pytest.mark.parametrize("index", range(4))
 def test_real_mesh_keeps_artist_vertices(index):
     # the first four such meshes of ../shared/data/lowpoly (Kenney's castle door, stairs, walls; CC0),
-    # committed under tests/data with the same manifest rows
+    # committed under tests/fixtures with the same manifest rows
     path = _watertight_shipped(FIXTURES / "lowpoly")[index]
     m = load_mesh(path, require_faces=True)
     tm = trimesh.Trimesh(m.vertices, m.faces)  # merges duplicate positions (UV seams)

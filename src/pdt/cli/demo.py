@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pdt.cli_checks import SEED, STEPS, check_paths, real
+from pdt.cli.checks import SEED, STEPS, check_paths, real
 from pdt.geometry.io import OutputSet
 
 DEMO_SEEDS = {"remesh": 7, "rig": 12, "lines": 5}  # the built-in inputs (procedural, made on the spot)
@@ -27,7 +27,7 @@ def _demo_run(a: argparse.Namespace, out: Path) -> int:
     import time
 
     from pdt import api
-    from pdt.apps.rig import write_rig
+    from pdt.rigging.app import write_rig
     from pdt.checkpoints import builtin_checkpoint
     from pdt.data.artist_procedural import artist_shapes
     from pdt.data.characters import characters
@@ -119,7 +119,7 @@ def _demo_train(a: argparse.Namespace) -> int:
     return 0
 
 
-def add_demo_parser(sub) -> None:
+def add_parser(sub) -> None:
     """Add the `demo` verb to the `pdt` subparsers `sub`."""
     d = sub.add_parser("demo", help="the three shipped models on built-in inputs (or --train: a training demo)",
                        description=(

@@ -170,7 +170,7 @@ def _read_obj(path):
 
 @pytest.mark.parametrize("rigs", roots("rigs"))
 def test_gltf_skin_matches_oracle_for_all_characters(tmp_path, rigs):
-    """All 70 shared characters (about 3 s), and the two CC0 fish committed under tests/data:
+    """All 70 shared characters (about 3 s), and the two CC0 fish committed under tests/fixtures:
     joints, hierarchy, deforming flags, bind mesh, and our RigNet writer gives the oracle's root
     and hier lines."""
     rows = manifest(rigs)
@@ -504,7 +504,7 @@ def test_validate_glb_reports_corruption(tmp_path, skinned):
     assert variant("cycle", bad_child)
 
 
-KHRONOS = Path(__file__).parents[1] / "tools" / "gltf-validator"
+KHRONOS = Path(__file__).parents[2] / "tools" / "gltf-validator"
 
 
 def _khronos_node() -> str:
@@ -533,8 +533,8 @@ def test_khronos_validator_accepts_our_glb(tmp_path, shape):
     the several-roots fixture without normals: no error and no warning from the official
     validator (NODE_SKINNED_MESH_NON_ROOT was one: the skinned mesh node belongs at the scene
     root, outside the armature), and pdt's own reader still gets the rig back."""
-    from pdt.apps.rig import rig as rig_mesh
-    from pdt.apps.rig import write_rig
+    from pdt.rigging.app import rig as rig_mesh
+    from pdt.rigging.app import write_rig
     from pdt.data.characters import characters
 
     _khronos_node()  # skips (or fails, in CI) before any work when the validator is missing

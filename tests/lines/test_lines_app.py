@@ -113,7 +113,7 @@ def test_cli_evaluate_lines_density(tmp_path, trained_lines, garments):
 
 
 def test_density_filter_drops_stranded_points():
-    from pdt.apps.lines import density_filter
+    from pdt.lines.app import density_filter
 
     rng = np.random.default_rng(0)
     line = np.stack([np.linspace(-0.4, 0.4, 400), np.zeros(400), np.zeros(400)], 1)

@@ -196,7 +196,7 @@ def test_cli_evaluate_joints(tmp_path, trained_joints, capsys, rigs):
 def test_cli_evaluate_joints_split_file_procedural_and_tight_tolerance(tmp_path, trained_joints, capsys, rigs):
     """--split-file picks the fixed split's part, --procedural adds unseen procedural characters, the
     report carries the 0.05 columns and the clustering settings it used. Shared: the 10 val
-    characters of rigs-v1; tests/data: its one test character (the Dolphin; the Shark is train)."""
+    characters of rigs-v1; tests/fixtures: its one test character (the Dolphin; the Shark is train)."""
     part, n = ("val", 10) if is_shared(rigs) else ("test", 1)
     report = tmp_path / "joints.md"
     assert main(["evaluate", "joints", "--data", str(rigs), "--split-file", "rigs-v1", "--split", part,

@@ -43,7 +43,7 @@ def test_split_files_are_checked(tmp_path):
 
 @pytest.mark.parametrize("rigs", roots("rigs"))
 def test_rigged_loader_reads_the_split(rigs):
-    """Every shared character lands in its part; the two under tests/data in theirs (Shark train, Dolphin test)."""
+    """Every shared character lands in its part; the two under tests/fixtures in theirs (Shark train, Dolphin test)."""
     from pdt.data.rigged import find_rigged
 
     s = load_split("rigs-v1")
@@ -62,7 +62,7 @@ def test_lowpoly_v1_parts_are_disjoint_and_the_eight_meshes_are_validation():
     test = s["test"]
     assert sum(n.startswith("lowpoly/kenney/") for n in test) >= 5
     assert sum("/quaternius/" in n for n in test) >= 20
-    doc = json.loads((Path(__file__).parents[1] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
+    doc = json.loads((Path(__file__).parents[2] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
     assert len(doc["eight_mesh_list"]) == 8 and all(side[n] == "val" for n in doc["eight_mesh_list"])
     assert side["lowpoly/kenney/Graveyard_Kit_0.2/gravestoneCrossLarge"] == "val"
 
@@ -76,16 +76,16 @@ def _lowpoly_data():
 
 @pytest.mark.parametrize("data", _lowpoly_data())
 def test_lowpoly_v1_is_what_its_rule_draws(data):
-    """Shared: the rule draws the committed file exactly. tests/data (nine of its meshes): what the
+    """Shared: the rule draws the committed file exactly. tests/fixtures (nine of its meshes): what the
     rule says of each mesh alone: one the shipped model trained on (train part of the hash split
     over its file name, at most 300 vertices) is in train, one of the eight meshes is in val."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("draw", Path(__file__).parents[1] / "benchmarks" /
+    spec = importlib.util.spec_from_file_location("draw", Path(__file__).parents[2] / "benchmarks" /
                                                   "draw_lowpoly_split.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    doc = json.loads((Path(__file__).parents[1] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
+    doc = json.loads((Path(__file__).parents[2] / "src/pdt/data/splits/lowpoly-v1.json").read_text())
     if is_shared(data):
         assert mod.draw(data) == doc
         from pdt.data.splits import split_mesh_paths

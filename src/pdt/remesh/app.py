@@ -2,7 +2,7 @@
 
 A small model leaves its transformed points a few hundredths of the unit box off the corners and
 creases they head for. So, before clustering, every transformed point is moved onto the nearest
-sharp feature of the input within `feature_snap` (`pdt.geometry.features.snap_to_features`):
+sharp feature of the input within `feature_snap` (`pdt.remesh.features.snap_to_features`):
 points that head for the same corner then coincide, and clustering with the checkpoint's threshold
 and minimum size turns them into one keypoint on the corner. Of these keypoints only those at a
 corner of the input are kept (`feature_rank` 3: the faces around span three plane directions).
@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
-from pdt.geometry.features import feature_rank, snap_to_features
+from pdt.remesh.features import feature_rank, snap_to_features
 from pdt.geometry.io import Mesh
 from pdt.geometry.qem import constrained_qem
 from pdt.geometry.weld import weld
@@ -184,14 +184,14 @@ HAUSDORFF_SHARE = 0.6  # OpenMesh's Hausdorff module refuses collapses beyond th
 def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
                 bound: float = np.inf, samples: int = 20000):
     """Constrained QEM held to a two-sided Hausdorff `bound` (input units): after each decimation the
-    output is measured against the input (`pdt.geometry.fidelity.hausdorff`), and more input vertices
+    output is measured against the input (`pdt.remesh.fidelity.hausdorff`), and more input vertices
     are locked where it strays (input parts the output lost, output surface that cuts through air),
     where its faces cross each other (more crossing pairs than the input has) or where it lost a
     piece, until none of that is left. Rounds 1-3 lock the nearest unlocked vertex of each stray
     point, thinned to one per `bound`-sized region; later rounds every unlocked vertex within 1, 2, 4,
     ... bounds of a stray point; the last locks every vertex; and if QEM still strays (it can on broken
     inputs), the output is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
-    from pdt.geometry.fidelity import components, hausdorff, self_intersections
+    from pdt.remesh.fidelity import components, hausdorff, self_intersections
 
     locked = np.unique(np.asarray(locked, dtype=np.int64))
     used = np.unique(faces)

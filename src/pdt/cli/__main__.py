@@ -1,0 +1,6 @@
+"""`python -m pdt.cli` (as under torchrun): the `pdt` command."""
+import sys
+
+from pdt.cli import main
+
+sys.exit(main())
