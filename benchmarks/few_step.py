@@ -33,7 +33,7 @@ from _common import print_header  # noqa: E402
 from pdt import api  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
-CHECKPOINTS = Path(api.__file__).parent / "checkpoints"
+CHECKPOINTS = Path(api.__file__).parent / "shipped"
 SHIPPED = {"remesh": "remesh-tiny.safetensors", "joints": "joints-tiny.safetensors", "lines": "lines-tiny.safetensors"}
 WITHIN = 0.02
 

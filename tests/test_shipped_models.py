@@ -12,7 +12,7 @@ from safetensors import safe_open
 
 from pdt import api
 from pdt.checkpoint import checkpoint_info
-from pdt.checkpoints import BUILTIN, builtin_checkpoint, checkpoint_task
+from pdt.shipped import BUILTIN, builtin_checkpoint, checkpoint_task
 from pdt.data.characters import characters
 from pdt.data.procedural_garments import garment_shapes_procedural
 from pdt.evaluation.joint_metrics import joint_metrics

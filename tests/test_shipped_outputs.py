@@ -1,4 +1,4 @@
-"""Every checkpoint shipped in pdt/checkpoints loads into today's modules and gives its pinned output
+"""Every checkpoint shipped in pdt/shipped loads into today's modules and gives its pinned output
 (for those trained before it, the output at git tag probes-last: the last commit with the removed
 probes and with the schedule inside the network): the tensor names map onto the modules, the removed config keys they carry at their defaults
 are dropped (another value is refused), and the ref-precond wrapper equals its formula written out."""
@@ -22,7 +22,7 @@ from pdt.errors import PdtError
 from pdt.geometry.io import Mesh
 from pdt.models.denoiser import Denoiser
 
-CHECKPOINTS = Path(pdt.__file__).parent / "checkpoints"
+CHECKPOINTS = Path(pdt.__file__).parent / "shipped"
 NAMES = ["joints-tiny", "lines-tiny", "remesh-tiny"]
 
 # api.sample(model, MESH, num_points=128, steps=5, seed=11), CPU float32: points 0, 1 and 77, the mean

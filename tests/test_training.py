@@ -205,6 +205,13 @@ def test_export_half_with_provenance_and_snapshots(tmp_path):
         ya = full.denoiser(x, torch.tensor([500]), ref=ref, normals=nrm)
         yb = half.denoiser(x, torch.tensor([500]), ref=ref, normals=nrm)
     assert torch.allclose(ya, yb, atol=2e-2) and not torch.equal(ya, yb)
+    again = export_weights(dst, tmp_path / "again.safetensors", ["sample.min_cluster=3"])  # new defaults only
+    c2, t2, _ = load_checkpoint(again)
+    assert set(t2) == set(tensors) and all(torch.equal(t2[k], tensors[k]) for k in tensors)
+    assert c2.sample.min_cluster == 3 and load_checkpoint(dst)[0].sample.min_cluster != 3
+    info2 = checkpoint_info(again)
+    assert {k: info2[k] for k in info if k != "commit"} == {k: v for k, v in info.items() if k != "commit"}
+    assert info2["reexports"] == [{"from_commit": info["commit"], "set": ["sample.min_cluster=3"]}]
     c, t, s = load_checkpoint(src)
     t = {k: (v * float("nan") if k.startswith("ema.") and v.is_floating_point() else v) for k, v in t.items()}
     save_checkpoint(tmp_path / "nan.safetensors", c, t, s)

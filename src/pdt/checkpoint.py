@@ -70,7 +70,9 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
     inference command, not for --resume. `overrides` ("sample.steps=100", ...) change the stored
     config, e.g. the sampling defaults. The state records where the weights came from: the step,
     `recipe` (the command that trained them) and `data`, the training wall time and final loss read
-    from the run's log.jsonl beside `src` (if there), and the git commit of the code exporting them."""
+    from the run's log.jsonl beside `src` (if there), and the git commit of the code exporting them.
+    An exported file given as `src` is exported again with its weights untouched (float16 stays
+    float16) and its provenance kept, the new `overrides` appended to its `reexports`."""
     config, tensors, state = load_checkpoint(src)
     config = config.override(overrides or [])
     ema = {k: v for k, v in tensors.items() if k.startswith("ema.")}
@@ -85,8 +87,15 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
             raise PdtError(f"checkpoint {src}: {big[0]} exceeds the float16 range; export without --half")
         ema = {k: v.half() if v.is_floating_point() else v for k, v in ema.items()}
     step = int(state.get("step", 0))
-    info = {"step": step, "precision": "float16" if half else "float32", "recipe": recipe, "data": data,
-            "commit": _git_commit(), "source": Path(src).name, **_run_log(Path(src).with_name("log.jsonl"), step)}
+    precision = "float16" if any(v.dtype == torch.float16 for v in ema.values()) else "float32"
+    if state.get("inference_only"):  # an export exported again (new sampling defaults): its provenance kept
+        old = dict(state.get("info") or {})
+        info = dict(old, precision=precision, recipe=recipe or old.get("recipe", ""), data=data or old.get("data", ""),
+                    commit=_git_commit(), reexports=[*old.get("reexports", []),
+                                                     {"from_commit": old.get("commit"), "set": list(overrides or [])}])
+    else:
+        info = {"step": step, "precision": precision, "recipe": recipe, "data": data, "commit": _git_commit(),
+                "source": Path(src).name, **_run_log(Path(src).with_name("log.jsonl"), step)}
     return save_checkpoint(dst, config, ema, {"step": step, "inference_only": True, "info": info})
 
 

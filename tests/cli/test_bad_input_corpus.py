@@ -23,7 +23,7 @@ from safetensors import safe_open
 from safetensors.torch import save_file
 
 from pdt import api
-from pdt.checkpoints import builtin_checkpoint
+from pdt.shipped import builtin_checkpoint
 from pdt.cli import main
 from pdt.config import load_config
 

@@ -191,7 +191,7 @@ def test_builtin_checkpoint_remeshes_a_held_out_mesh(tmp_path):
     """`pdt remesh` without --checkpoint uses the shipped model. It was trained without the test
     split; on a held-out shipped mesh, densified, it must recover artist vertices and beat the
     same pipeline with keypoints drawn at random on the surface."""
-    from pdt.checkpoints import builtin_checkpoint
+    from pdt.shipped import builtin_checkpoint
     from pdt.data.artist import find_meshes, load_artist_mesh, split_by_file
     from pdt.evaluation.metrics import keypoint_recovery
     from pdt.geometry.densify import densify

@@ -98,7 +98,7 @@ def test_gravestone_keeps_its_base_with_the_shipped_model(tmp_path):
     constrained QEM collapsed the stepped base into the shaft (31% of the diagonal off). With the
     default bound the output stays within 1% and keeps the base; the control (max_error=0) loses it."""
     from pdt import api
-    from pdt.checkpoints import builtin_checkpoint
+    from pdt.shipped import builtin_checkpoint
 
     # Kenney's CC0 gravestone, committed under tests/fixtures (the same file as ../shared/data/lowpoly's)
     path = FIXTURES / "lowpoly" / "kenney" / "Graveyard_Kit_0.2" / "gravestoneCrossLarge.glb"

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from pdt.data.characters import characters
-from pdt.rigging.skeleton import connect_joints
+from pdt.rigging.bones import connect_joints
 from pdt.rigging.skinning import _closest_on_segments, skin_weights
 
 LIMBS = {"biped": ("l_upper_arm", "r_upper_arm", "l_upper_leg", "r_upper_leg"),
@@ -79,7 +79,7 @@ def root_name(kind, seed):
 def test_root_rule_survives_joints_below_their_legs():
     """A branch joint at the floor whose two short 'legs' run upwards is no pelvis: the rule falls
     back to the tree centre instead of failing (it once took argmax of an empty list here)."""
-    from pdt.rigging.skeleton import _pelvis
+    from pdt.rigging.bones import _pelvis
 
     p = np.array([[0, 0.0, 0], [0.1, 0.05, 0], [-0.1, 0.05, 0], [0, 0.5, 0], [0, 1.0, 0], [0, 1.5, 0]])
     edges = [(0, 1, 0.1), (0, 2, 0.1), (0, 3, 0.5), (3, 4, 0.5), (4, 5, 0.5)]

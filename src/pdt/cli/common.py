@@ -10,7 +10,7 @@ def task_model(a: argparse.Namespace, task: str):
     """--checkpoint, else the built-in model of `task`; refused when trained for another task or
     when a sampling option is out of its range (--steps beyond the model's T)."""
     from pdt import api
-    from pdt.checkpoints import builtin_checkpoint, check_task
+    from pdt.shipped import builtin_checkpoint, check_task
 
     if not a.checkpoint:
         a.checkpoint = builtin_checkpoint(task)

@@ -28,7 +28,7 @@ def _demo_run(a: argparse.Namespace, out: Path) -> int:
 
     from pdt import api
     from pdt.rigging.app import write_rig
-    from pdt.checkpoints import builtin_checkpoint
+    from pdt.shipped import builtin_checkpoint
     from pdt.data.artist_procedural import artist_shapes
     from pdt.data.characters import characters
     from pdt.data.procedural_garments import garment_shapes_procedural

@@ -19,7 +19,7 @@ def _model(path, task: str, a: argparse.Namespace):
     """The checkpoint at `path` (None: None), refused when trained for another task or when --steps
     or --points exceed it."""
     from pdt import api
-    from pdt.checkpoints import check_task
+    from pdt.shipped import check_task
 
     if not path:
         return None

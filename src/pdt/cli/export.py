@@ -24,7 +24,8 @@ def add_parser(sub) -> None:
     x = sub.add_parser("export", help="a training checkpoint -> its EMA weights alone (for inference)",
                        description="Write the EMA weights of a training checkpoint, with its config, to a file a "
                                    "quarter of the size: enough for sample, remesh, rig, lines and evaluate, not for "
-                                   "--resume.")
+                                   "--resume. An exported file can be exported again to change its stored sampling defaults "
+                                   "(--set): its weights and provenance are kept.")
     x.add_argument("checkpoint")
     x.add_argument("-o", "--out", required=True)
     x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

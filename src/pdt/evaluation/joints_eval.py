@@ -56,7 +56,7 @@ def predict(method: str, shape, models: dict, o: JointsEvalOptions) -> tuple[np.
     mesh = Mesh(shape.vertices, shape.faces)
     if method in ("pdt", "regression"):
         from pdt.pipeline import sample
-        from pdt.rigging.skeleton import connect_joints
+        from pdt.rigging.bones import connect_joints
 
         res = sample(models[method], mesh, num_points=o.num_points, steps=o.steps,
                      sga="inward" if method == "pdt" else "none", seed=o.seed, threshold=o.threshold,

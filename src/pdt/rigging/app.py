@@ -35,7 +35,7 @@ def rig(mesh: Mesh, *, model=None, joints: np.ndarray | None = None, num_points:
         steps: int | None = None, threshold: float | None = None, min_cluster: int | None = None, seed: int = 0,
         weights: str = "heat", progress: bool = False) -> RigResult:
     """Rig `mesh` from PDT joints (a loaded joints model) or from given `joints` (J, 3, input coordinates)."""
-    from pdt.rigging.skeleton import connect_joints
+    from pdt.rigging.bones import connect_joints
     from pdt.rigging.skinning import skin_weights
 
     notes: list[str] = []

@@ -52,7 +52,7 @@ from pdt.geometry.densify import densify
 from pdt.geometry.sampling import face_areas_normals
 from pdt.geometry.weld import weld
 from pdt.rigging.rig import Rig
-from pdt.rigging.skeleton_joints import (
+from pdt.rigging.curve_skeleton import (
     connect_parts, orient_from_centre, place_joints, prune, push_joints_inside, spanning_forest,
 )
 

@@ -1,5 +1,5 @@
 """Skin weights for a rig (bone heat or inverse distance, visibility by winding numbers) and
-linear blend skinning; the weight convention is described in `pdt.rigging.skeleton`."""
+linear blend skinning; the weight convention is described in `pdt.rigging.bones`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 from pdt.errors import PdtError
 from pdt.geometry.proxy import decimated_proxy as _proxy
 from pdt.rigging.rig import Rig
-from pdt.rigging.skeleton import check_number, check_rig_mesh, inside_mesh
+from pdt.rigging.bones import check_number, check_rig_mesh, inside_mesh
 
 
 def _closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

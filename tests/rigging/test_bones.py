@@ -7,7 +7,7 @@ from skimage.measure import marching_cubes
 
 from pdt.errors import PdtError
 from pdt.rigging.rig import Rig
-from pdt.rigging.skeleton import connect_joints
+from pdt.rigging.bones import connect_joints
 from pdt.rigging.skinning import linear_blend_skinning, skin_weights
 
 
