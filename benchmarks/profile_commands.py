@@ -34,7 +34,7 @@ from _common import print_header  # noqa: E402
 
 # stage -> function names (cProfile's co_name, with the file's last path parts to disambiguate)
 STAGES = {
-    "load": [("geometry/io", "load_mesh"), ("io/read", "load_mesh"), ("io/__init__", "load_mesh")],
+    "load": [("geometry/io", "load_mesh")],
     "model load": [("pipeline", "load"), ("api", "load")],
     "surface sampling": [("geometry/sampling", "sample_surface")],
     "normals": [("geometry/normals", "estimate_normals")],
@@ -43,14 +43,13 @@ STAGES = {
     "denoiser steps": [("diffusion/samplers", "sample")],
     "SGA queries": [("diffusion/guidance", "grad_x0"), ("diffusion/guidance", "finalize")],
     "clustering": [("geometry/clustering", "cluster")],
-    "feature snapping": [("geometry/features", "snap_to_features")],
-    "corner ranking": [("geometry/features", "feature_rank")],
-    "QEM (bounded)": [("apps/remesh", "bounded_qem"), ("remesh/pipeline", "bounded_qem")],
-    "skeleton": [("rigging/skeleton", "connect_joints")],
+    "feature snapping": [("remesh/features", "snap_to_features")],
+    "corner ranking": [("remesh/features", "feature_rank")],
+    "QEM (bounded)": [("remesh/app", "bounded_qem")],
+    "skeleton": [("rigging/bones", "connect_joints")],
     "skin weights": [("rigging/skinning", "skin_weights")],
-    "polylines": [("lines/polylines", "extract_polylines"), ("polylines/extract", "extract_polylines")],
-    "write": [("geometry/io", "save_mesh"), ("rigging/gltf/write", "write_glb"), ("lines/polyline_io", "write_polylines"),
-              ("io/write", "save_mesh")],
+    "polylines": [("lines/polylines", "extract_polylines")],
+    "write": [("geometry/io", "save_mesh"), ("rigging/gltf/write", "write_glb"), ("lines/polyline_io", "write_polylines")],
 }
 
 
