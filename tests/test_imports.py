@@ -139,3 +139,29 @@ def test_no_import_cycle_among_pdt_modules():
     graph = import_graph()
     cycles = _cycles(graph)
     assert not cycles, "import cycles among pdt's modules:\n" + "\n".join(_path_in(c, graph) for c in cycles)
+
+
+def test_no_source_file_over_400_lines_and_a_short_dit():
+    """The size bars of the layout: every module under src/pdt at most 400 lines, the DiT at most 150."""
+    long = {str(p.relative_to(ROOT)): n for p in ROOT.rglob("*.py")
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > 400}
+    assert not long, long
+    assert len((ROOT / "models" / "dit.py").read_text(encoding="utf-8").splitlines()) <= 150
+
+
+def test_each_verb_is_its_own_module_over_the_api():
+    """`pdt.cli` holds one module per verb, each with `add_parser` and a main it registers; the
+    single-shape verbs' mains call `pdt.api` and no application module directly."""
+    import argparse
+
+    from pdt import cli
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    for verb in cli.VERBS:
+        verb.add_parser(sub)
+    assert sorted(sub.choices) == sorted(m.__name__.rsplit(".", 1)[1] for m in cli.VERBS)
+    graph = import_graph()
+    for name in ("train", "sample", "remesh", "rig", "lines", "view", "export", "render"):
+        deps = graph[f"pdt.cli.{name}"]
+        assert "pdt.api" in deps, name
+        assert not deps & {m for m in graph if m.endswith(".app") or m.startswith("pdt.viz")}, (name, deps)
