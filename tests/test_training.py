@@ -146,6 +146,13 @@ def test_training_sources(tmp_path):
     meshes = shapes[2:]
     assert len(meshes) >= 1 and all(len(s.targets) <= 300 for s in meshes)
     assert all(np.abs(s.vertices).max() <= 0.5 + 1e-9 for s in shapes)
+    # data.path_repeat: the file shapes several times over, the generated ones once
+    tripled = load_shapes(cfg.override(["data.path_repeat=3"]))
+    assert len(tripled) == 2 + 3 * len(meshes)
+    assert [s.name for s in tripled[2:]] == [s.name for s in meshes] * 3
+    assert [s.name for s in tripled[:2]] == [s.name for s in shapes[:2]]
+    with pytest.raises(PdtError, match="path_repeat"):
+        cfg.override(["data.path_repeat=0"])
     t = Trainer(cfg.override(SMALL + ["train.steps=2"]), tmp_path / "run", progress=False)
     t.fit()
     with pytest.raises(PdtError, match="needs data.path"):

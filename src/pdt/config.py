@@ -99,6 +99,9 @@ class DataConfig:
     num_critters: int = 100  # critters: how many few-joint characters (fish, rays, slimes; 3-17 joints)
     path: str = ""  # meshes: a folder (searched recursively, Objaverse's glbs/ layout too) or a list file
     split: str = "train"  # meshes: train | val | test part of the fixed-seed split by file
+    # the shapes read from data.path appear this many times among the training shapes, so that a few
+    # real ones are drawn as often as that many procedural ones (1: each shape once)
+    path_repeat: int = 1
     test_fraction: float = 0.1
     val_fraction: float = 0.0
     # rigs and meshes: a fixed split file instead of the hash split (a shipped name such as rigs-v1 or
@@ -131,6 +134,7 @@ class DataConfig:
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")
         _check(self.num_critters >= 1, "data.num_critters must be >= 1")
+        _check(self.path_repeat >= 1, "data.path_repeat must be >= 1")
         _check(self.num_points >= 1, "data.num_points must be >= 1")
         _check(self.reference in ("surface", "medial"), "data.reference must be surface or medial")
         _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")

@@ -120,11 +120,13 @@ SOURCES: dict[str, Source] = {
 
 
 def load_shapes(cfg, progress: bool = False) -> list:
-    """The training shapes named by cfg.data.source (several joined by '+'), in the order named."""
+    """The training shapes named by cfg.data.source (several joined by '+'), in the order named; those
+    read from data.path repeated data.path_repeat times."""
     d = cfg.data
     shapes = []
     for name in d.source.split("+"):
         if name not in SOURCES:
             raise PdtError(f"data.source must be one of {', '.join(SOURCES)} or several joined by '+'; got {d.source!r}")
-        shapes += SOURCES[name].load(d, progress)
+        loaded = SOURCES[name].load(d, progress)
+        shapes += loaded * (d.path_repeat if SOURCES[name].reads_path else 1)
     return shapes
