@@ -124,3 +124,33 @@ def test_a_mesh_is_at_distance_zero_from_itself():
     moved = m.vertices + [0, 0, 0.25]
     d = hausdorff(m.vertices, m.faces, moved, m.faces, samples=2000)
     assert abs(d.forward - 0.25) < 1e-9 and abs(d.backward - 0.25) < 1e-9
+
+
+def test_locking_grows_only_where_the_output_keeps_straying():
+    """bounded_qem's extra locks: a stray point seen for the first or second time locks its nearest
+    unlocked vertex; one that strayed in earlier rounds too locks a ball that doubles with each
+    repeat; no vertex far from every stray point is locked (a radius grown for every stray point
+    each round once locked a whole 125k-face input)."""
+    from scipy.spatial import cKDTree
+
+    from pdt.remesh.app import _lock_more
+
+    g = np.linspace(0.0, 1.0, 21)
+    vertices = np.stack(np.meshgrid(g, g, [0.0], indexing="ij"), axis=-1).reshape(-1, 3)  # spacing 0.05
+    tree = cKDTree(vertices)
+    unlocked = np.arange(len(vertices))
+    bound = 0.06
+    pts = np.array([[0.1, 0.1, 0.01], [0.9, 0.9, 0.01]])
+    new = _lock_more(vertices, tree, pts, np.array([1, 0]), np.zeros(0, dtype=np.int64), unlocked, bound)
+    assert sorted(map(tuple, vertices[new, :2].round(3))) == [(0.1, 0.1), (0.9, 0.9)]
+    for seen, radius in ((2, bound), (3, 2 * bound), (4, 4 * bound)):
+        new = _lock_more(vertices, tree, pts, np.array([seen, 0]), np.zeros(0, dtype=np.int64), unlocked, bound)
+        d0 = np.linalg.norm(vertices[new] - pts[0], axis=1)
+        far = d0 > radius
+        # the ball around the repeated stray point, and only the nearest vertex of the new one
+        assert np.sum(d0 <= radius) == np.sum(np.linalg.norm(vertices - pts[0], axis=1) <= radius)
+        assert far.sum() == 1 and np.allclose(vertices[new[far]], [0.9, 0.9, 0.0])
+    # every vertex near a new stray point already locked: the search widens until it adds something
+    locked = np.flatnonzero(np.linalg.norm(vertices - pts[1], axis=1) < 0.2)
+    new = _lock_more(vertices, tree, pts[1:], np.array([0]), locked, np.setdiff1d(unlocked, locked), bound)
+    assert len(new) and not np.isin(new, locked).any()

@@ -187,10 +187,15 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     output is measured against the input (`pdt.remesh.fidelity.hausdorff`), and more input vertices
     are locked where it strays (input parts the output lost, output surface that cuts through air),
     where its faces cross each other (more crossing pairs than the input has) or where it lost a
-    piece, until none of that is left. Rounds 1-3 lock the nearest unlocked vertex of each stray
-    point, thinned to one per `bound`-sized region; later rounds every unlocked vertex within 1, 2, 4,
-    ... bounds of a stray point; the last locks every vertex; and if QEM still strays (it can on broken
-    inputs), the output is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
+    piece, until none of that is left. Output surface over air is taken at its closest input point
+    (where the output should have followed the input). The locking grows where the output keeps
+    straying, not everywhere: a stray point seen for the first or second time (no stray point of an
+    earlier round within `bound` of it, or of one earlier round) locks its nearest unlocked vertex,
+    thinned to one per `bound`-sized region; one seen in r > 2 rounds locks every unlocked vertex
+    within 2**(r-3) bounds. (Locking one region changes QEM's collapse order, so new stray regions
+    appear elsewhere; growing every radius each round, as this once did, locked more.) The last round locks every
+    vertex; and if QEM still strays (it can on broken inputs), the output is the input itself, so the
+    bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
     from pdt.remesh.fidelity import components, hausdorff, self_intersections
 
     locked = np.unique(np.asarray(locked, dtype=np.int64))
@@ -200,7 +205,7 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     comps_in = components(faces, len(vertices))
     base_crossings = None
     start = len(locked)
-    level = 0  # 0-2: nearest unlocked, thinned; 3..: within 2**(level-3) bounds; MAX_ROUNDS-2: all
+    history: list[cKDTree] = []  # the stray points of each earlier round
     for rounds in range(1, MAX_ROUNDS + 1):
         # with a bound, no relaxed retries: they exist to remove every unlocked vertex, which a bound
         # does not ask for, and their wide normal turns are where crossings come from
@@ -226,27 +231,54 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
             index[keep] = np.arange(len(keep))
             q = QEMResult(vertices[keep], index[faces], keep, index[locked[index[locked] >= 0]])
             return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps_in, comps_in, 0)
-        stray = [dev.far_input, dev.far_output]
+        # output surface over air: lock input vertices where the output should have followed the input,
+        # at the closest input points (the stray point itself can lie nearer another part of the input)
+        stray = [dev.far_input, _closest_points(dev.far_output, vertices, faces)]
         if extra_crossings:
             stray.append(q.vertices[q.faces[np.unique(crossing.ravel())]].mean(axis=1))
         if comps_out < comps_in:  # a lost piece (not seen: locked vertices keep pieces; kept as a guard)
             stray.append(vertices[used])
         pts = np.concatenate([x for x in stray if len(x)])
-        new = np.zeros(0, dtype=np.int64)
-        while len(new) == 0:
-            if rounds == MAX_ROUNDS - 1 or level >= MAX_ROUNDS - 2:
-                new = unlocked
-            elif level < 3:
-                new = _thin(vertices, _nearest_unlocked(tree, pts, locked), bound)
-            else:
-                near = tree.query_ball_point(pts, bound * 2.0 ** (level - 3))
-                new = np.setdiff1d(np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in near])), locked)
-            new = np.intersect1d(new, unlocked)
-            if len(new) == 0:
-                level += 1
-        level += 1
+        if rounds == MAX_ROUNDS - 1:
+            new = unlocked
+        else:
+            seen = np.zeros(len(pts), dtype=np.int64)  # in how many earlier rounds each point strayed
+            for past in history:
+                seen += np.isfinite(past.query(pts, distance_upper_bound=bound)[0])
+            new = _lock_more(vertices, tree, pts, seen, locked, unlocked, bound)
+        history.append(cKDTree(pts))
         locked = np.union1d(locked, new)
     raise AssertionError("unreachable")
+
+
+def _closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(P, 3) the closest points on the mesh to `points` (libigl, exact, float64)."""
+    import igl
+
+    if len(points) == 0:
+        return np.zeros((0, 3))
+    c = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
+                                        np.ascontiguousarray(vertices, dtype=np.float64),
+                                        np.ascontiguousarray(faces, dtype=np.int64))[2]
+    return np.asarray(c, dtype=np.float64).reshape(-1, 3)
+
+
+def _lock_more(vertices, tree: cKDTree, pts: np.ndarray, seen: np.ndarray, locked: np.ndarray,
+               unlocked: np.ndarray, bound: float) -> np.ndarray:
+    """The input vertices to lock for the stray points `pts` (worst first), each seen straying in
+    `seen` earlier rounds: the nearest unlocked vertex (thinned) for those seen at most once, every
+    unlocked vertex within 2**(seen-2) bounds for the others. Where that adds nothing (all already
+    locked), each point is taken as seen once more, until something is added (`unlocked` is not empty)."""
+    while True:
+        new = [_thin(vertices, _nearest_unlocked(tree, pts[seen <= 1], locked), bound) if (seen <= 1).any()
+               else np.zeros(0, dtype=np.int64)]
+        for r in np.unique(seen[seen > 1]):
+            near = tree.query_ball_point(pts[seen == r], bound * 2.0 ** (r - 2))
+            new.append(np.concatenate([np.asarray(x, dtype=np.int64) for x in near]))
+        new = np.intersect1d(np.concatenate(new), unlocked)
+        if len(new):
+            return new
+        seen = seen + 1
 
 
 def _nearest_unlocked(tree: cKDTree, points: np.ndarray, locked: np.ndarray, k: int = 16) -> np.ndarray:
