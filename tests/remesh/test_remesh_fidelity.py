@@ -154,3 +154,24 @@ def test_locking_grows_only_where_the_output_keeps_straying():
     locked = np.flatnonzero(np.linalg.norm(vertices - pts[1], axis=1) < 0.2)
     new = _lock_more(vertices, tree, pts[1:], np.array([0]), locked, np.setdiff1d(unlocked, locked), bound)
     assert len(new) and not np.isin(new, locked).any()
+
+
+def test_a_dense_input_is_simplified_not_returned_whole():
+    """The profile's 125k-face input (benchmarks/profile_commands.py, remesh_input(100000)) with the
+    shipped model at 25 sampling steps: the stray regions move from round to round as locks change
+    QEM's collapse order, and growing every lock radius each round once locked all 62,594 vertices
+    and returned the input whole. Now it must come back simplified and within the bound."""
+    import trimesh
+
+    from pdt import api
+    from pdt.data.artist_procedural import artist_shapes
+    from pdt.shipped import builtin_checkpoint
+
+    s = artist_shapes(1, seed=7)[0]
+    v, f = densify(s.vertices, s.faces, resolution=48)
+    while len(f) < 50000:
+        v, f = trimesh.remesh.subdivide(v, f)
+    res = remesh(Mesh(v, f), model=api.load(builtin_checkpoint("remesh")), steps=25)
+    assert len(res.mesh.faces) < 0.1 * len(f), (len(res.mesh.faces), len(f), res.notes)
+    row = _check(Mesh(v, f), res, "profile input")
+    assert row["error"] <= MAX_ERROR * 1.1 and row["crossings"] == 0 and row["pieces"][1] >= row["pieces"][0], row

@@ -177,6 +177,7 @@ class Fidelity:
 
 
 MAX_ROUNDS = 10
+FINAL_SHARE = 0.02  # the last round's QEM tolerance (a share of the bound): more vertices, rarely a stray
 HAUSDORFF_SHARE = 0.6  # OpenMesh's Hausdorff module refuses collapses beyond this share of the bound (it
 # watches the removed vertices only; the measurement after it catches the rest)
 
@@ -193,9 +194,9 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     earlier round within `bound` of it, or of one earlier round) locks its nearest unlocked vertex,
     thinned to one per `bound`-sized region; one seen in r > 2 rounds locks every unlocked vertex
     within 2**(r-3) bounds. (Locking one region changes QEM's collapse order, so new stray regions
-    appear elsewhere; growing every radius each round, as this once did, locked more.) The last round locks every
-    vertex; and if QEM still strays (it can on broken inputs), the output is the input itself, so the
-    bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
+    appear elsewhere; growing every radius each round, as this once did, locked more.) The last round
+    runs QEM with a much tighter tolerance (FINAL_SHARE of the bound); if that still strays, the output
+    is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
     from pdt.remesh.fidelity import components, hausdorff, self_intersections
 
     locked = np.unique(np.asarray(locked, dtype=np.int64))
@@ -209,8 +210,9 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     for rounds in range(1, MAX_ROUNDS + 1):
         # with a bound, no relaxed retries: they exist to remove every unlocked vertex, which a bound
         # does not ask for, and their wide normal turns are where crossings come from
+        share = FINAL_SHARE if rounds == MAX_ROUNDS else HAUSDORFF_SHARE
         q = constrained_qem(vertices, faces, locked, target_faces=target_faces,
-                            **({"tolerance": HAUSDORFF_SHARE * bound, "relax": ()} if bounded else {}))
+                            **({"tolerance": share * bound, "relax": ()} if bounded else {}))
         comps_out = components(q.faces, len(q.vertices))
         if not bounded:
             return q, locked, Fidelity(np.nan, bound, 0, rounds, comps_in, comps_out, 0)
@@ -239,13 +241,10 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         if comps_out < comps_in:  # a lost piece (not seen: locked vertices keep pieces; kept as a guard)
             stray.append(vertices[used])
         pts = np.concatenate([x for x in stray if len(x)])
-        if rounds == MAX_ROUNDS - 1:
-            new = unlocked
-        else:
-            seen = np.zeros(len(pts), dtype=np.int64)  # in how many earlier rounds each point strayed
-            for past in history:
-                seen += np.isfinite(past.query(pts, distance_upper_bound=bound)[0])
-            new = _lock_more(vertices, tree, pts, seen, locked, unlocked, bound)
+        seen = np.zeros(len(pts), dtype=np.int64)  # in how many earlier rounds each point strayed
+        for past in history:
+            seen += np.isfinite(past.query(pts, distance_upper_bound=bound)[0])
+        new = _lock_more(vertices, tree, pts, seen, locked, unlocked, bound)
         history.append(cKDTree(pts))
         locked = np.union1d(locked, new)
     raise AssertionError("unreachable")
