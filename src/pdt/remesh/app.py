@@ -235,7 +235,7 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
             return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps_in, comps_in, 0)
         # output surface over air: lock input vertices where the output should have followed the input,
         # at the closest input points (the stray point itself can lie nearer another part of the input)
-        stray = [dev.far_input, _closest_points(dev.far_output, vertices, faces)]
+        stray = [dev.far_input, dev.far_output_on_input]
         if extra_crossings:
             stray.append(q.vertices[q.faces[np.unique(crossing.ravel())]].mean(axis=1))
         if comps_out < comps_in:  # a lost piece (not seen: locked vertices keep pieces; kept as a guard)
@@ -248,18 +248,6 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         history.append(cKDTree(pts))
         locked = np.union1d(locked, new)
     raise AssertionError("unreachable")
-
-
-def _closest_points(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(P, 3) the closest points on the mesh to `points` (libigl, exact, float64)."""
-    import igl
-
-    if len(points) == 0:
-        return np.zeros((0, 3))
-    c = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
-                                        np.ascontiguousarray(vertices, dtype=np.float64),
-                                        np.ascontiguousarray(faces, dtype=np.int64))[2]
-    return np.asarray(c, dtype=np.float64).reshape(-1, 3)
 
 
 def _lock_more(vertices, tree: cKDTree, pts: np.ndarray, seen: np.ndarray, locked: np.ndarray,

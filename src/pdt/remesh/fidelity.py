@@ -22,6 +22,7 @@ class Deviation:
     far_input: np.ndarray  # (K,) input points farther than the bound from the output, worst first
     far_input_d: np.ndarray  # (K,) their distances
     far_output: np.ndarray  # (M, 3) output points farther than the bound from the input, worst first
+    far_output_on_input: np.ndarray  # (M, 3) their closest points on the input
 
     @property
     def distance(self) -> float:
@@ -47,16 +48,22 @@ def _samples(vertices, faces, n: int, seed: int) -> np.ndarray:
     return np.concatenate(pts)
 
 
-def _distances(points: np.ndarray, vertices, faces) -> np.ndarray:
-    """Exact distances from points to a triangle mesh in float64 (libigl's AABB tree). Not fcpw, which
-    SGA uses for speed: its float32 BVH has returned faces far from the closest one beside slivers
-    (0.4 units on a 26-unit mesh, measured against brute force)."""
+def _closest(points: np.ndarray, vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """Exact distances (P,) and closest points (P, 3) from points to a triangle mesh in float64
+    (libigl's AABB tree). Not fcpw, which SGA uses for speed: its float32 BVH has returned faces far
+    from the closest one beside slivers (0.4 units on a 26-unit mesh, measured against brute force)."""
     import igl
 
-    d2 = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
-                                         np.ascontiguousarray(vertices, dtype=np.float64),
-                                         np.ascontiguousarray(faces, dtype=np.int64))[0]
-    return np.sqrt(np.maximum(np.asarray(d2, dtype=np.float64).reshape(-1), 0.0))
+    d2, _, c = igl.point_mesh_squared_distance(np.ascontiguousarray(points, dtype=np.float64),
+                                               np.ascontiguousarray(vertices, dtype=np.float64),
+                                               np.ascontiguousarray(faces, dtype=np.int64))
+    d = np.sqrt(np.maximum(np.asarray(d2, dtype=np.float64).reshape(-1), 0.0))
+    return d, np.asarray(c, dtype=np.float64).reshape(-1, 3)
+
+
+def _distances(points: np.ndarray, vertices, faces) -> np.ndarray:
+    """Exact distances from points to a triangle mesh (see _closest)."""
+    return _closest(points, vertices, faces)[0]
 
 
 def _proper(vertices, faces) -> np.ndarray:
@@ -76,17 +83,18 @@ def _proper(vertices, faces) -> np.ndarray:
 def hausdorff(in_vertices, in_faces, out_vertices, out_faces, bound: float = np.inf, samples: int = 20000,
               seed: int = 0) -> Deviation:
     """Two-sided Hausdorff distance between the input and output meshes (see the module docstring),
-    with the input points (vertices first, then samples) and output points farther than `bound`."""
+    with the input points (vertices first, then samples) and output points farther than `bound`, and
+    the closest input points of the latter."""
     in_faces, out_faces = _proper(in_vertices, in_faces), _proper(out_vertices, out_faces)
     a = _samples(in_vertices, in_faces, samples, seed)
     b = _samples(out_vertices, out_faces, samples, seed + 1)
     da = _distances(a, out_vertices, out_faces)
-    db = _distances(b, in_vertices, in_faces)
+    db, on_input = _closest(b, in_vertices, in_faces)
     fa = np.flatnonzero(da > bound)
     fa = fa[np.argsort(-da[fa], kind="stable")]
     fb = np.flatnonzero(db > bound)
     fb = fb[np.argsort(-db[fb], kind="stable")]
-    return Deviation(float(da.max(initial=0.0)), float(db.max(initial=0.0)), a[fa], da[fa], b[fb])
+    return Deviation(float(da.max(initial=0.0)), float(db.max(initial=0.0)), a[fa], da[fa], b[fb], on_input[fb])
 
 
 def components(faces: np.ndarray, n_vertices: int) -> int:
