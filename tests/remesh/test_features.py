@@ -53,6 +53,29 @@ def test_feature_rank_tells_corners_creases_flats_and_far_points_apart(cube):
         feature_rank(pts, v, np.zeros((0, 3), dtype=np.int64), 0.08)
 
 
+def test_plane_quadrics_are_the_weighted_sums_they_are_defined_as(cube):
+    """The sparse-product quadrics equal the module's sum, written out point by point."""
+    from scipy.spatial import cKDTree
+
+    from pdt.remesh.features import _quadrics
+
+    v, f = cube
+    cen, nrm, area = face_planes(v, f)
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-0.6, 0.6, (40, 3)), [[3.0, 3.0, 3.0]]])  # the last has no face near
+    r, falloff = 0.08, 0.3
+    A, b, counts = _quadrics(x, cKDTree(cen), cen, nrm, area, r, falloff)
+    for k, p in enumerate(x):
+        near = np.linalg.norm(cen - p, axis=1) <= r
+        w = area[near] * np.exp(-((cen[near] - p) ** 2).sum(axis=1) / (2 * (falloff * r) ** 2))
+        n = nrm[near]
+        assert counts[k] == near.sum()
+        assert np.allclose(A[k], (w[:, None, None] * n[:, :, None] * n[:, None, :]).sum(axis=0), atol=1e-12)
+        residual = (n * cen[near]).sum(axis=1) - n @ p
+        assert np.allclose(b[k], (w * residual) @ n, atol=1e-12)
+    assert counts[-1] == 0 and not A[-1].any() and not b[-1].any() and counts[:-1].sum() > 0
+
+
 def test_large_meshes_are_represented_by_faces_drawn_by_area(cube, monkeypatch):
     import pdt.remesh.features as features
 

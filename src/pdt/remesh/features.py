@@ -26,6 +26,7 @@ All lengths are in the mesh's own units (`pdt.remesh` works in the unit-box fram
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
@@ -92,24 +93,24 @@ def _planes_tree(vertices, faces, radius: float, max_faces: int):
 
 def _quadrics(x: np.ndarray, tree: cKDTree, cen, nrm, area, r: float, falloff: float):
     """(A (K, 3, 3), b (K, 3), counts (K,)): each point's weighted plane quadric around its current
-    estimate x, in residual form (A dx = b minimises the summed squared plane distances of x + dx)."""
-    groups = tree.query_ball_point(x, r)
-    counts = np.fromiter((len(g) for g in groups), dtype=np.int64, count=len(groups))
+    estimate x, in residual form (A dx = b minimises the summed squared plane distances of x + dx).
+    The point-face pairs within r come as arrays from one dual-tree query; the sums over them are one
+    sparse product with the faces' area-weighted plane terms (n n^T and n (n . c) per face)."""
     k = len(x)
-    A, b = np.zeros((k, 3, 3)), np.zeros((k, 3))
-    if counts.sum() == 0:
-        return A, b, counts
-    owner = np.repeat(np.arange(k), counts)
-    idx = np.concatenate([np.asarray(g, dtype=np.int64) for g in groups if len(g)])
-    d2 = ((cen[idx] - x[owner]) ** 2).sum(axis=1)
-    w = area[idx] * np.exp(-d2 / (2.0 * (falloff * r) ** 2))
-    n = nrm[idx]
-    offset = (n * cen[idx]).sum(axis=1)  # plane: n . y = offset
-    for i in range(3):
-        for j in range(i, 3):
-            A[:, i, j] = A[:, j, i] = np.bincount(owner, w * n[:, i] * n[:, j], minlength=k)
-    res = w * (offset - (n * x[owner]).sum(axis=1))
-    b = np.stack([np.bincount(owner, res * n[:, i], minlength=k) for i in range(3)], axis=1)
+    pairs = cKDTree(x).sparse_distance_matrix(tree, r, output_type="ndarray")
+    counts = np.bincount(pairs["i"], minlength=k) if len(pairs) else np.zeros(k, dtype=np.int64)
+    if len(pairs) == 0:
+        return np.zeros((k, 3, 3)), np.zeros((k, 3)), counts
+    falloff_w = np.exp(-pairs["v"] ** 2 / (2.0 * (falloff * r) ** 2))
+    weights = coo_matrix((falloff_w, (pairs["i"], pairs["j"])), shape=(k, len(cen)))
+    offset = (nrm * cen).sum(axis=1)  # plane: n . y = offset
+    upper = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+    terms = np.column_stack([nrm[:, i] * nrm[:, j] for i, j in upper] + [nrm * offset[:, None]]) * area[:, None]
+    sums = np.asarray(weights @ terms)
+    A = np.zeros((k, 3, 3))
+    for c, (i, j) in enumerate(upper):
+        A[:, i, j] = A[:, j, i] = sums[:, c]
+    b = sums[:, 6:9] - np.einsum("kij,kj->ki", A, x)
     return A, b, counts
 
 
