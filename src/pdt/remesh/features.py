@@ -98,7 +98,7 @@ def _quadrics(x: np.ndarray, tree: cKDTree, cen, nrm, area, r: float, falloff: f
     sparse product with the faces' area-weighted plane terms (n n^T and n (n . c) per face)."""
     k = len(x)
     pairs = cKDTree(x).sparse_distance_matrix(tree, r, output_type="ndarray")
-    counts = np.bincount(pairs["i"], minlength=k) if len(pairs) else np.zeros(k, dtype=np.int64)
+    counts = np.bincount(pairs["i"], minlength=k)
     if len(pairs) == 0:
         return np.zeros((k, 3, 3)), np.zeros((k, 3)), counts
     falloff_w = np.exp(-pairs["v"] ** 2 / (2.0 * (falloff * r) ** 2))
