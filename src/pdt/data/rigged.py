@@ -82,9 +82,12 @@ def rigged_shape(mesh: Mesh, rig: Rig, name: str) -> tuple[Shape, Rig]:
 
 def load_character(mesh_path: str | os.PathLike, rig_path: str | os.PathLike | None = None,
                    name: str | None = None) -> tuple[Shape, Rig]:
+    """A character for training or evaluation. A glTF skin is read in its scene frame, the one
+    `pdt rig` sees the same file in (`load_mesh`), so that training, evaluation and the command
+    agree on which way is up: in bind space most converted characters lie on their back."""
     from pdt.rigging.io import load_rigged_shape
 
-    mesh, rig = load_rigged_shape(mesh_path, rig_path)
+    mesh, rig = load_rigged_shape(mesh_path, rig_path, frame="scene")
     return rigged_shape(mesh, rig, name or Path(mesh_path).stem)
 
 

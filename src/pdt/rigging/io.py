@@ -329,17 +329,19 @@ def rignet_dataset(root: str | os.PathLike, split: str = "train", remesh: bool =
     return pairs
 
 
-def load_rigged_shape(mesh_path: str | os.PathLike, rig_path: str | os.PathLike | None = None) -> tuple[Mesh, Rig]:
+def load_rigged_shape(mesh_path: str | os.PathLike, rig_path: str | os.PathLike | None = None,
+                      frame: str = "bind") -> tuple[Mesh, Rig]:
     """Load a rigged shape: a .glb/.gltf with a skin (rig_path must be None), or a mesh file
     (.obj, ...) with a RigNet .txt or rig .json file (required). RigNet skin weights must
-    cover the mesh's vertices."""
+    cover the mesh's vertices. frame: of a glTF skin, "bind" (as stored) or "scene" (as `load_mesh`
+    places it; `read_gltf_skin`); a mesh file with a rig file has one frame."""
     mesh_path = Path(mesh_path)
     if mesh_path.suffix.lower() in (".glb", ".gltf"):
         if rig_path is not None:
             raise PdtError(f"{rig_path}: {mesh_path.name} carries its own skin; do not pass a rig file")
         from pdt.rigging.gltf import read_gltf_skin
 
-        return read_gltf_skin(mesh_path)
+        return read_gltf_skin(mesh_path, frame=frame)
     if rig_path is None:
         raise PdtError(f"{mesh_path}: a {mesh_path.suffix or 'suffix-less'} mesh needs a rig file (RigNet .txt or .json)")
     rig_path = Path(rig_path)

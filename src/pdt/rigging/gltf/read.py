@@ -19,6 +19,7 @@ def read_gltf_skin(
     weld_tol: float = 1e-5,
     rigid_parts: bool = True,
     align_skins: bool = False,
+    frame: str = "bind",
 ) -> tuple[Mesh, Rig]:
     """Read the skinned character of a .glb/.gltf: its bind-pose mesh and its rig.
 
@@ -42,6 +43,13 @@ def read_gltf_skin(
     lexicographic order of their keys, at their first member's position, with mean weights),
     faces relabelled and faces that became degenerate dropped; this reproduces the `_bind.obj`
     oracle files exactly, vertex order included. `weld=False` keeps every stored vertex.
+
+    frame: "bind" (the default) returns vertices and joints in bind space, as stored. "scene" moves
+    both by the world transform of the first skinned mesh node, the frame in which `load_mesh`
+    (trimesh) and so `pdt rig` see the file: files converted from FBX store their bind space Z-up and
+    x100, with the turn to glTF's Y-up and the scale in the nodes above the mesh, so that in bind
+    space most characters lie on their back or stand on their nose. `rig.meta["scene_transform"]`
+    is that 4 x 4 matrix (the identity under "bind").
 
     Weights: JOINTS_n / WEIGHTS_n (every set present; normalised integer weights allowed) summed
     into a (V, J) matrix, rows renormalised to 1 (assimp-converted files store sums of 0.86-1).
@@ -104,6 +112,11 @@ def read_gltf_skin(
             a = int(parent[a])
         parents[k] = jindex[a] if a >= 0 else -1
     names = _unique_names([nodes[n].get("name") or f"node{n}" for n in joint_nodes])
+    if frame not in ("bind", "scene"):
+        raise ValueError(f"frame must be 'bind' or 'scene', got {frame!r}")
+    scene = np.asarray(world[skinned[0]], dtype=np.float64) if frame == "scene" else np.eye(4)
+    if not (np.isfinite(scene).all() and abs(np.linalg.det(scene[:3, :3])) > 1e-12):
+        raise PdtError(f"{path}: the skinned mesh node has a singular or non-finite transform")
 
     # --- geometry
     verts, faces, wts = [], [], []
@@ -169,8 +182,14 @@ def read_gltf_skin(
         raise PdtError(f"{path}: the skinned mesh has no triangles")
     if weld:
         vertices, tris, weights = _weld(vertices, tris, weights, weld_tol)
+    if frame == "scene":
+        vertices = vertices @ scene[:3, :3].T + scene[:3, 3]
+        joints = joints @ scene[:3, :3].T + scene[:3, 3]
+        if np.linalg.det(scene[:3, :3]) < 0:  # a mirroring transform: keep the faces facing out
+            tris = tris[:, ::-1].copy()
     rig = Rig(names, joints, parents, (weights > 0).any(axis=0), weights,
-              meta={"source": str(path), "nodes": joint_nodes, "skins": skin_ids, "nan_weights": nan_weights})
+              meta={"source": str(path), "nodes": joint_nodes, "skins": skin_ids, "nan_weights": nan_weights,
+                    "scene_transform": scene.tolist()})
     return Mesh(vertices, tris), rig
 
 
