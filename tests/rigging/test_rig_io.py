@@ -26,7 +26,7 @@ from pdt.rigging.io import (
 from pdt.rigging.rig import Rig
 
 import gltf_faults
-from real_data import is_shared, manifest, roots
+from real_data import SHARED, has_shared, is_shared, manifest, roots
 
 
 # ---------------------------------------------------------------------------------------------
@@ -761,3 +761,64 @@ def test_blender_imports_our_glb(tmp_path, skinned):
     want = {rig.names[k]: x for k, x in enumerate(_top4(rig.weights)[0]) if x > 0}
     assert got.keys() == want.keys()
     np.testing.assert_allclose([got[k] for k in want], list(want.values()), atol=1e-5)
+
+
+def test_gltf_skin_in_its_scene_frame_matches_load_mesh(tmp_path, skinned):
+    """A file converted from FBX keeps its bind space Z-up and x100 and turns it to Y-up in a node
+    above the mesh and the joints. frame="scene" (what training and evaluation read, via
+    load_character) applies that node, so the character stands as `load_mesh`, and so `pdt rig`,
+    sees it; frame="bind" (the default) keeps the stored positions."""
+    from pdt.data.rigged import load_character
+    from pdt.geometry.io import load_mesh
+    from pdt.geometry.normalize import fit_unit_box
+
+    v, f, rig = skinned
+    doc, binary = _unpack(write_glb(tmp_path / "char.glb", v, f, rig))
+    scene = doc["scenes"][doc.get("scene", 0)]
+    s = np.sqrt(0.5)  # -90 degrees about x, as Blender's FBX import leaves it, and a x100 scale
+    doc["nodes"].append({"name": "Armature", "rotation": [-s, 0.0, 0.0, s], "scale": [100.0] * 3,
+                         "translation": [1.0, 2.0, 3.0], "children": list(scene["nodes"])})
+    scene["nodes"] = [len(doc["nodes"]) - 1]
+    path = _pack(tmp_path / "turned.glb", doc, binary)
+    a = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]) * 100.0  # the node's matrix: y -> -z, z -> y
+
+    bind_mesh, bind_rig = read_gltf_skin(path, weld=False)
+    np.testing.assert_allclose(bind_mesh.vertices, v, atol=1e-6)
+    np.testing.assert_allclose(bind_rig.joints, rig.joints, atol=1e-6)
+    mesh, back = read_gltf_skin(path, weld=False, frame="scene")
+    np.testing.assert_allclose(mesh.vertices, v @ a.T + [1, 2, 3], atol=1e-4)
+    np.testing.assert_allclose(back.joints, rig.joints @ a.T + [1, 2, 3], atol=1e-4)
+    np.testing.assert_array_equal(mesh.faces, f)  # a rotation and a scale: no mirroring
+    np.testing.assert_allclose(back.meta["scene_transform"][0][:3], a[0], atol=1e-9)
+    np.testing.assert_allclose(back.weights, bind_rig.weights)
+    seen = load_mesh(path)  # the command's view of the same file
+    np.testing.assert_allclose(seen.vertices.min(0), mesh.vertices.min(0), atol=1e-4)
+    np.testing.assert_allclose(seen.vertices.max(0), mesh.vertices.max(0), atol=1e-4)
+    shape, unit_rig = load_character(path)
+    welded, _ = read_gltf_skin(path, frame="scene")
+    np.testing.assert_allclose(shape.vertices, fit_unit_box(welded.vertices).apply(welded.vertices), atol=1e-6)
+    head = rig.names.index("head")
+    assert unit_rig.joints[head, 2] < unit_rig.joints[0, 2] - 0.1  # the head (y in bind space) now at -z
+    with pytest.raises(ValueError, match="frame"):
+        read_gltf_skin(path, frame="world")
+
+
+@pytest.mark.skipif(not has_shared("rigs"), reason="needs ../shared/data/rigs")
+def test_shared_characters_stand_up_in_the_frame_training_reads():
+    """In bind space the converted Quaternius characters lie on their back (head along +z); in the
+    frame load_character reads them in, the head is above the feet (+y), as `pdt rig` sees them."""
+    from pdt.data.rigged import load_character
+
+    rigs = SHARED / "rigs"
+    for name in ("quaternius_fbx2glb/Female_Dress", "quaternius_glb/modular_men/Worker",
+                 "quaternius_glb/platformer_game_pack/Character"):
+        path = rigs / f"{name}.glb"
+        _, bind = read_gltf_skin(path)
+        _, rig = load_character(path)
+        low = [n.lower() for n in rig.names]
+        head = next(i for i, n in enumerate(low) if "head" in n and "end" not in n and "top" not in n)
+        feet = [i for i, n in enumerate(low) if "foot" in n or "toe" in n]
+        up_bind = bind.joints[head] - bind.joints[feet].mean(0)
+        up = rig.joints[head] - rig.joints[feet].mean(0)
+        assert np.argmax(np.abs(up_bind)) == 2, name
+        assert np.argmax(np.abs(up)) == 1 and up[1] > 0, name
