@@ -166,13 +166,17 @@ def test_rigged_loader_matches_oracle_deforming_joints(rigs):
     from pdt.geometry.normalize import fit_unit_box
     from pdt.rigging.rig import merge_close_joints
 
-    for shape, _ in chars[:10]:
+    for shape, rig in chars[:10]:
         stem = rigs / Path(shape.name).parent / Path(shape.name).name
         doc = json.loads(Path(f"{stem}_joints.json").read_text())
         joints = doc["joints"] if isinstance(doc, dict) else doc
         pos = np.array([j["position"] if "position" in j else j["pos"] for j in joints if j["deforming"]])
         bind = trimesh.load(f"{stem}_bind.obj", process=False, force="mesh")
-        norm = fit_unit_box(np.asarray(bind.vertices))
+        # the oracle files are in bind space; training reads the scene frame (read_gltf_skin)
+        scene = np.array(rig.meta["scene_transform"])
+        verts = np.asarray(bind.vertices) @ scene[:3, :3].T + scene[:3, 3]
+        pos = pos @ scene[:3, :3].T + scene[:3, 3]
+        norm = fit_unit_box(verts)
         expected, _ = merge_close_joints(norm.apply(pos), 0.0025)
         # the bind OBJ is written with %.6f: its rounding, in the unit box, grows as the mesh is small
         # (the fish are about 0.1 across)
