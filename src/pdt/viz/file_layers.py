@@ -226,7 +226,7 @@ def _load_gltf(path: Path, siblings: bool, exclude: set) -> list[Layer]:
             from pdt.rigging.gltf import read_gltf_skin
         except ImportError as exc:
             raise PdtError(f"{path}: a skinned glTF, but the rig reader is unavailable ({exc})") from None
-        mesh, rig = read_gltf_skin(path)
+        mesh, rig = read_gltf_skin(path, frame="scene")  # standing as load_mesh (and pdt rig) see the file
         layers: list[Layer] = []
         if mesh is not None and mesh.faces is not None and len(mesh.faces):
             layers.append(MeshLayer(name="mesh", vertices=mesh.vertices, faces=mesh.faces, source=str(path)))
