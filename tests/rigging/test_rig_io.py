@@ -801,6 +801,11 @@ def test_gltf_skin_in_its_scene_frame_matches_load_mesh(tmp_path, skinned):
     assert unit_rig.joints[head, 2] < unit_rig.joints[0, 2] - 0.1  # the head (y in bind space) now at -z
     with pytest.raises(ValueError, match="frame"):
         read_gltf_skin(path, frame="world")
+    doc["nodes"][-1]["scale"] = [100.0, 0.0, 100.0]  # a flattening node: one error line, no bad geometry
+    flat = _pack(tmp_path / "flat.glb", doc, binary)
+    with pytest.raises(PdtError, match="singular or non-finite transform"):
+        load_character(flat)
+    assert len(read_gltf_skin(flat)[0].vertices) == len(read_gltf_skin(path)[0].vertices)  # bind space still reads
 
 
 @pytest.mark.skipif(not has_shared("rigs"), reason="needs ../shared/data/rigs")
