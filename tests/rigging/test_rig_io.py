@@ -26,7 +26,7 @@ from pdt.rigging.io import (
 from pdt.rigging.rig import Rig
 
 import gltf_faults
-from real_data import SHARED, has_shared, is_shared, manifest, roots
+from real_data import is_shared, manifest, roots
 
 
 # ---------------------------------------------------------------------------------------------
@@ -808,13 +808,23 @@ def test_gltf_skin_in_its_scene_frame_matches_load_mesh(tmp_path, skinned):
     assert len(read_gltf_skin(flat)[0].vertices) == len(read_gltf_skin(path)[0].vertices)  # bind space still reads
 
 
-@pytest.mark.skipif(not has_shared("rigs"), reason="needs ../shared/data/rigs")
-def test_shared_characters_stand_up_in_the_frame_training_reads():
-    """In bind space the converted Quaternius characters lie on their back (head along +z); in the
-    frame load_character reads them in, the head is above the feet (+y), as `pdt rig` sees them."""
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_characters_are_read_in_the_frame_pdt_rig_sees(rigs):
+    """Training and evaluation (load_character) read a character where `load_mesh`, and so `pdt rig`,
+    puts the same file: the same bounding box. In bind space the converted Quaternius characters lie
+    on their back (head along +z); as read, the shared bipeds' heads are above their feet (+y)."""
     from pdt.data.rigged import load_character
+    from pdt.geometry.io import load_mesh
 
-    rigs = SHARED / "rigs"
+    for row in manifest(rigs)[:4]:
+        path = rigs / row["file"]
+        mesh, _ = read_gltf_skin(path, frame="scene")
+        seen = load_mesh(path)
+        extent = np.ptp(seen.vertices, axis=0).max()
+        np.testing.assert_allclose(mesh.vertices.min(0), seen.vertices.min(0), atol=0.005 * extent, err_msg=row["file"])
+        np.testing.assert_allclose(mesh.vertices.max(0), seen.vertices.max(0), atol=0.005 * extent, err_msg=row["file"])
+    if not is_shared(rigs):
+        return
     for name in ("quaternius_fbx2glb/Female_Dress", "quaternius_glb/modular_men/Worker",
                  "quaternius_glb/platformer_game_pack/Character"):
         path = rigs / f"{name}.glb"
