@@ -28,6 +28,9 @@ def predict(model, shape, sga, seed=0):
 
 # --- learning ------------------------------------------------------------------------------------
 
+# it trains the session's tiny-joints fixture (450 steps) and samples 12 times: 10 minutes on a 2-core
+# Zen 1 EPYC (AVX2 at half width), where the suite's default 600 s timeout stopped it
+@pytest.mark.timeout(1800)
 def test_learns_joints_of_training_characters(trained_joints):
     """Asserted without SGA, where an untrained network predicts nothing (its points never clump);
     with inward SGA as well, where SGA alone already makes some clumps inside the body (an untrained
