@@ -175,3 +175,37 @@ def test_a_dense_input_is_simplified_not_returned_whole():
     assert len(res.mesh.faces) < 0.1 * len(f), (len(res.mesh.faces), len(f), res.notes)
     row = _check(Mesh(v, f), res, "profile input")
     assert row["error"] <= MAX_ERROR * 1.1 and row["crossings"] == 0 and row["pieces"][1] >= row["pieces"][0], row
+
+
+def test_a_large_input_is_decimated_once_and_the_rounds_run_on_the_working_mesh(monkeypatch):
+    """Above `pre_decimate` faces bounded_qem decimates the input once (tight tolerance, keypoints
+    locked) and runs its rounds on that working mesh: only one QEM of the whole input, and the result
+    still within the bound of the input, its vertices and locks input vertices, every keypoint kept."""
+    import trimesh
+
+    from pdt.data.artist_procedural import artist_shapes
+    from pdt.remesh import app
+
+    s = artist_shapes(1, seed=7)[0]
+    v, f = densify(s.vertices, s.faces, resolution=40)
+    while len(f) < 20000:
+        v, f = trimesh.remesh.subdivide(v, f)
+    v, f, _ = weld(v, f, 0.0)
+    keys = np.flatnonzero(v[:, 1] > np.median(v[:, 1]))[::97]  # hostile: upper half only
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    bound = MAX_ERROR * diag
+    sizes = []
+    real = app.constrained_qem
+    monkeypatch.setattr(app, "constrained_qem", lambda vv, ff, *a, **k: sizes.append(len(ff)) or real(vv, ff, *a, **k))
+    q, locked, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f) - 1)
+    assert sizes.count(len(f)) == 1 and len(sizes) >= 3 and max(sizes[1:]) < 0.5 * len(f), sizes
+    assert fid.rounds == len(sizes) - 1 >= 2 and fid.added > 0, fid
+    assert np.array_equal(q.vertices, v[q.source_index])  # output vertices are input vertices
+    assert np.isin(keys, locked).all() and np.isin(locked, q.source_index).all()
+    assert np.array_equal(np.sort(q.source_index[q.locked]), np.sort(locked))
+    dev = hausdorff(v, f, q.vertices, q.faces, samples=40000, seed=5)
+    assert dev.distance <= bound * 1.1 and abs(dev.distance - fid.error) < 0.25 * bound, (dev.distance, fid)
+    assert len(self_intersections(q.vertices, q.faces)) == 0 and components(q.faces, len(q.vertices)) >= 1
+    sizes.clear()
+    app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f))  # at the threshold: the input every round
+    assert min(sizes) == len(f), sizes

@@ -180,10 +180,14 @@ MAX_ROUNDS = 10
 FINAL_SHARE = 0.02  # the last round's QEM tolerance (a share of the bound): more vertices, rarely a stray
 HAUSDORFF_SHARE = 0.6  # OpenMesh's Hausdorff module refuses collapses beyond this share of the bound (it
 # watches the removed vertices only; the measurement after it catches the rest)
+PRE_DECIMATE_FACES = 250_000  # bounded inputs with more faces are decimated once with the last round's tight
+# tolerance first, and every round then decimates that mesh rather than the input: each round of a 500k-face
+# input otherwise costs a whole QEM of it, and larger inputs need more rounds (the remeshing splits' densified
+# meshes all have fewer faces, so their measured figures are untouched by this)
 
 
 def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
-                bound: float = np.inf, samples: int = 20000):
+                bound: float = np.inf, samples: int = 20000, pre_decimate: int | None = PRE_DECIMATE_FACES):
     """Constrained QEM held to a two-sided Hausdorff `bound` (input units): after each decimation the
     output is measured against the input (`pdt.remesh.fidelity.hausdorff`), and more input vertices
     are locked where it strays (input parts the output lost, output surface that cuts through air),
@@ -196,16 +200,54 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     within 2**(r-3) bounds. (Locking one region changes QEM's collapse order, so new stray regions
     appear elsewhere; growing every radius each round, as this once did, locked more.) The last round
     runs QEM with a much tighter tolerance (FINAL_SHARE of the bound); if that still strays, the output
-    is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
+    is the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity).
+
+    With a bound and more than `pre_decimate` faces, the rounds decimate a working mesh instead of the
+    input: the input decimated once, keypoints locked, with the last round's tolerance (its vertices are
+    input vertices, so locks stay input vertices). Every output is still measured against the input,
+    and the fallback is still the input itself."""
+    locked = np.unique(np.asarray(locked, dtype=np.int64))
+    start = len(locked)
+    bounded = bool(np.isfinite(bound))
+    if bounded and pre_decimate is not None and len(faces) > pre_decimate:
+        work = constrained_qem(vertices, faces, locked, tolerance=FINAL_SHARE * bound, relax=())
+        q, wlocked, fid = _bounded_rounds(vertices, faces, work.vertices, work.faces,
+                                          np.sort(work.locked), target_faces, bound, samples, len(work.locked))
+        back = work.source_index  # working-mesh vertex -> input vertex
+        if fid.rounds < 0:  # nothing held the bound: the input itself
+            return _whole(vertices, faces, np.sort(back[wlocked]), bound, -fid.rounds, start)
+        q = type(q)(q.vertices, q.faces, back[q.source_index], q.locked)
+        return q, np.sort(back[wlocked]), fid
+    q, locked, fid = _bounded_rounds(vertices, faces, vertices, faces, locked, target_faces, bound, samples, start)
+    if fid.rounds < 0:  # nothing held the bound: the input itself
+        return _whole(vertices, faces, locked, bound, -fid.rounds, start)
+    return q, locked, fid
+
+
+def _whole(vertices, faces, locked, bound: float, rounds: int, start: int):
+    """The input itself as bounded_qem's output (no simplification held the bound)."""
+    from pdt.geometry.qem import QEMResult
+    from pdt.remesh.fidelity import components
+
+    keep = np.unique(faces)
+    index = np.full(len(vertices), -1, dtype=np.int64)
+    index[keep] = np.arange(len(keep))
+    q = QEMResult(vertices[keep], index[faces], keep, index[locked[index[locked] >= 0]])
+    comps = components(faces, len(vertices))
+    return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps, comps, 0)
+
+
+def _bounded_rounds(in_vertices, in_faces, vertices, faces, locked, target_faces, bound, samples, start):
+    """bounded_qem's rounds on the mesh (vertices, faces), measured against the input (in_vertices,
+    in_faces), which may be the same mesh. Returns (QEMResult, locked, Fidelity); Fidelity.rounds is
+    negative (minus the rounds run) where no simplification held the bound."""
     from pdt.remesh.fidelity import components, hausdorff, self_intersections
 
-    locked = np.unique(np.asarray(locked, dtype=np.int64))
     used = np.unique(faces)
     tree = cKDTree(vertices)
     bounded = bool(np.isfinite(bound))
-    comps_in = components(faces, len(vertices))
+    comps_in = components(in_faces, len(in_vertices))
     base_crossings = None
-    start = len(locked)
     history: list[cKDTree] = []  # the stray points of each earlier round
     for rounds in range(1, MAX_ROUNDS + 1):
         # with a bound, no relaxed retries: they exist to remove every unlocked vertex, which a bound
@@ -216,23 +258,17 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
         comps_out = components(q.faces, len(q.vertices))
         if not bounded:
             return q, locked, Fidelity(np.nan, bound, 0, rounds, comps_in, comps_out, 0)
-        dev = hausdorff(vertices, faces, q.vertices, q.faces, bound, samples=samples)
+        dev = hausdorff(in_vertices, in_faces, q.vertices, q.faces, bound, samples=samples)
         crossing = self_intersections(q.vertices, q.faces)
         if len(crossing) and base_crossings is None:
-            base_crossings = len(self_intersections(vertices, faces))
+            base_crossings = len(self_intersections(in_vertices, in_faces))
         extra_crossings = max(0, len(crossing) - (base_crossings or 0))
         fid = Fidelity(dev.distance, bound, len(locked) - start, rounds, comps_in, comps_out, extra_crossings)
         unlocked = np.setdiff1d(used, locked)
         if dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in:
             return q, locked, fid
-        if rounds == MAX_ROUNDS or len(unlocked) == 0:  # no simplification held the bound: the input itself
-            from pdt.geometry.qem import QEMResult
-
-            keep = np.unique(faces)
-            index = np.full(len(vertices), -1, dtype=np.int64)
-            index[keep] = np.arange(len(keep))
-            q = QEMResult(vertices[keep], index[faces], keep, index[locked[index[locked] >= 0]])
-            return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps_in, comps_in, 0)
+        if rounds == MAX_ROUNDS or len(unlocked) == 0:  # no simplification held the bound
+            return q, locked, Fidelity(fid.error, bound, fid.added, -rounds, comps_in, comps_out, extra_crossings)
         # output surface over air: lock input vertices where the output should have followed the input,
         # at the closest input points (the stray point itself can lie nearer another part of the input)
         stray = [dev.far_input, dev.far_output_on_input]
