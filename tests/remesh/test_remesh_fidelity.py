@@ -178,9 +178,10 @@ def test_a_dense_input_is_simplified_not_returned_whole():
 
 
 def test_a_large_input_is_decimated_once_and_the_rounds_run_on_the_working_mesh(monkeypatch):
-    """Above `pre_decimate` faces bounded_qem decimates the input once (tight tolerance, keypoints
-    locked) and runs its rounds on that working mesh: only one QEM of the whole input, and the result
-    still within the bound of the input, its vertices and locks input vertices, every keypoint kept."""
+    """Above `pre_decimate` faces bounded_qem decimates the input once to `work_faces` (keypoints
+    locked) and, if that is close enough to the input, runs its rounds on that working mesh: only one
+    QEM of the whole input, and the result still within the bound of the input, its vertices and locks
+    input vertices, every keypoint kept."""
     import trimesh
 
     from pdt.data.artist_procedural import artist_shapes
@@ -197,9 +198,9 @@ def test_a_large_input_is_decimated_once_and_the_rounds_run_on_the_working_mesh(
     sizes = []
     real = app.constrained_qem
     monkeypatch.setattr(app, "constrained_qem", lambda vv, ff, *a, **k: sizes.append(len(ff)) or real(vv, ff, *a, **k))
-    q, locked, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f) - 1)
+    q, locked, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f) - 1, work_faces=len(f) // 3)
     assert sizes.count(len(f)) == 1 and len(sizes) >= 3 and max(sizes[1:]) < 0.5 * len(f), sizes
-    assert fid.rounds == len(sizes) - 1 >= 2 and fid.added > 0, fid
+    assert fid.rounds == len(sizes) - 1 >= 2 and fid.added > 0 and 0 < fid.working <= len(f) // 3, fid
     assert np.array_equal(q.vertices, v[q.source_index])  # output vertices are input vertices
     assert np.isin(keys, locked).all() and np.isin(locked, q.source_index).all()
     assert np.array_equal(np.sort(q.source_index[q.locked]), np.sort(locked))
@@ -207,5 +208,35 @@ def test_a_large_input_is_decimated_once_and_the_rounds_run_on_the_working_mesh(
     assert dev.distance <= bound * 1.1 and abs(dev.distance - fid.error) < 0.25 * bound, (dev.distance, fid)
     assert len(self_intersections(q.vertices, q.faces)) == 0 and components(q.faces, len(q.vertices)) >= 1
     sizes.clear()
-    app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f))  # at the threshold: the input every round
-    assert min(sizes) == len(f), sizes
+    _, _, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f), work_faces=len(f) // 3)
+    assert min(sizes) == len(f) and fid.working == 0, sizes  # at the threshold: the input every round
+    # a working mesh too coarse to be within WORK_SHARE of the bound is not used
+    sizes.clear()
+    _, _, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=0, work_faces=200)
+    assert fid.working == 0 and sizes[0] == sizes[1] == len(f), sizes
+
+
+def test_when_the_added_locks_stray_the_given_ones_alone_are_tried_before_the_whole_input():
+    """On this densified shape (the profile's, at 38k faces) with the artist's own vertices as
+    keypoints, the added locks kept the output over the bound for all ten rounds (each lone locked
+    vertex pulls long faces over air) and the input came back whole. The given locks alone with
+    the last round's tolerance hold the bound: the output must come back simplified."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from pdt.data.artist_procedural import artist_shapes
+    from pdt.remesh import app
+
+    s = artist_shapes(1, seed=7)[0]
+    v, f = densify(s.vertices, s.faces, resolution=27)
+    for _ in range(2):
+        v, f = trimesh.remesh.subdivide(v, f)
+    v, f, _ = weld(v, f, 0.0)
+    keys = np.unique(cKDTree(v).query(s.vertices)[1])
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    bound = app.BOUND_MARGIN * MAX_ERROR * diag
+    q, locked, fid = app.bounded_qem(v, f, keys, bound=bound)
+    assert len(q.faces) < 0.1 * len(f) and fid.rounds == app.MAX_ROUNDS + 1 and fid.added == 0, (len(q.faces), fid)
+    assert np.array_equal(np.sort(locked), np.sort(keys))
+    dev = hausdorff(v, f, q.vertices, q.faces, samples=40000, seed=5)
+    assert dev.distance <= bound * 1.1 and len(self_intersections(q.vertices, q.faces)) == 0, dev.distance / diag
