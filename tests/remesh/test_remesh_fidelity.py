@@ -177,45 +177,6 @@ def test_a_dense_input_is_simplified_not_returned_whole():
     assert row["error"] <= MAX_ERROR * 1.1 and row["crossings"] == 0 and row["pieces"][1] >= row["pieces"][0], row
 
 
-def test_a_large_input_is_decimated_once_and_the_rounds_run_on_the_working_mesh(monkeypatch):
-    """Above `pre_decimate` faces bounded_qem decimates the input once to `work_faces` (keypoints
-    locked) and, if that is close enough to the input, runs its rounds on that working mesh: only one
-    QEM of the whole input, and the result still within the bound of the input, its vertices and locks
-    input vertices, every keypoint kept."""
-    import trimesh
-
-    from pdt.data.artist_procedural import artist_shapes
-    from pdt.remesh import app
-
-    s = artist_shapes(1, seed=7)[0]
-    v, f = densify(s.vertices, s.faces, resolution=40)
-    while len(f) < 20000:
-        v, f = trimesh.remesh.subdivide(v, f)
-    v, f, _ = weld(v, f, 0.0)
-    keys = np.flatnonzero(v[:, 1] > np.median(v[:, 1]))[::97]  # hostile: upper half only
-    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
-    bound = MAX_ERROR * diag
-    sizes = []
-    real = app.constrained_qem
-    monkeypatch.setattr(app, "constrained_qem", lambda vv, ff, *a, **k: sizes.append(len(ff)) or real(vv, ff, *a, **k))
-    q, locked, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f) - 1, work_faces=len(f) // 3)
-    assert sizes.count(len(f)) == 1 and len(sizes) >= 3 and max(sizes[1:]) < 0.5 * len(f), sizes
-    assert fid.rounds == len(sizes) - 1 >= 2 and fid.added > 0 and 0 < fid.working <= len(f) // 3, fid
-    assert np.array_equal(q.vertices, v[q.source_index])  # output vertices are input vertices
-    assert np.isin(keys, locked).all() and np.isin(locked, q.source_index).all()
-    assert np.array_equal(np.sort(q.source_index[q.locked]), np.sort(locked))
-    dev = hausdorff(v, f, q.vertices, q.faces, samples=40000, seed=5)
-    assert dev.distance <= bound * 1.1 and abs(dev.distance - fid.error) < 0.25 * bound, (dev.distance, fid)
-    assert len(self_intersections(q.vertices, q.faces)) == 0 and components(q.faces, len(q.vertices)) >= 1
-    sizes.clear()
-    _, _, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=len(f), work_faces=len(f) // 3)
-    assert min(sizes) == len(f) and fid.working == 0, sizes  # at the threshold: the input every round
-    # a working mesh too coarse to be within WORK_SHARE of the bound is not used
-    sizes.clear()
-    _, _, fid = app.bounded_qem(v, f, keys, bound=bound, pre_decimate=0, work_faces=200)
-    assert fid.working == 0 and sizes[0] == sizes[1] == len(f), sizes
-
-
 def test_when_the_added_locks_stray_the_given_ones_alone_are_tried_before_the_whole_input():
     """On this densified shape (the profile's, at 38k faces) with the artist's own vertices as
     keypoints, the added locks kept the output over the bound for all ten rounds (each lone locked

@@ -174,22 +174,16 @@ class Fidelity:
     components_in: int
     components_out: int
     intersections: int  # face pairs of the output that cross (beyond the input's own)
-    working: int = 0  # faces of the working mesh the rounds decimated (0: they decimated the input)
 
 
 MAX_ROUNDS = 10
 FINAL_SHARE = 0.02  # the last round's QEM tolerance (a share of the bound): more vertices, rarely a stray
 HAUSDORFF_SHARE = 0.6  # OpenMesh's Hausdorff module refuses collapses beyond this share of the bound (it
 # watches the removed vertices only; the measurement after it catches the rest)
-PRE_DECIMATE_FACES = 250_000  # bounded inputs with more faces are first decimated to WORK_FACES (a working
-WORK_FACES = 100_000  # mesh) and the rounds decimate that: each round of a 500k-face input otherwise costs
-# a whole QEM of it, and larger inputs need more rounds (the remeshing splits, densified at 64^3, are smaller)
-WORK_SHARE = 0.25  # the working mesh is used only if it is within this share of the bound of the input
 
 
 def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, target_faces: int | None = None,
-                bound: float = np.inf, samples: int = 20000, pre_decimate: int | None = PRE_DECIMATE_FACES,
-                work_faces: int = WORK_FACES):
+                bound: float = np.inf, samples: int = 20000):
     """Constrained QEM held to a two-sided Hausdorff `bound` (input units): after each decimation the
     output is measured against the input (`pdt.remesh.fidelity.hausdorff`), and more input vertices
     are locked where it strays (input parts the output lost, output surface that cuts through air),
@@ -201,32 +195,13 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     thinned to one per `bound`-sized region; one seen in r > 2 rounds locks every unlocked vertex
     within 2**(r-3) bounds. (Locking one region changes QEM's collapse order, so new stray regions
     appear elsewhere; growing every radius each round, as this once did, locked more.) The last round
-    runs QEM with a much tighter tolerance (FINAL_SHARE of the bound); if that still strays, so does the
-    given locks alone with that tolerance (the added locks can be what strays: a lone locked vertex
+    runs QEM with a much tighter tolerance (FINAL_SHARE of the bound); if that still strays, QEM runs
+    with the given locks alone at that tolerance (the added locks can be what strays: a lone locked vertex
     in a dense region pulls long faces around it over air), and if that strays too, the output is
-    the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity).
-
-    With a bound and more than `pre_decimate` faces, the rounds decimate a working mesh instead of the
-    input: the input decimated once to `work_faces` faces, keypoints locked (its vertices are input
-    vertices, so locks stay input vertices). It is used only if it is within WORK_SHARE of the bound of
-    the input (measured); every output is still measured against the input, and where the rounds on it
-    find no output within the bound, they run on the input itself as without it."""
-    from pdt.remesh.fidelity import hausdorff
-
+    the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
     locked = np.unique(np.asarray(locked, dtype=np.int64))
     start = len(locked)
-    bounded = bool(np.isfinite(bound))
-    if bounded and pre_decimate is not None and len(faces) > pre_decimate and work_faces < len(faces):
-        work = constrained_qem(vertices, faces, locked, target_faces=work_faces, tolerance=FINAL_SHARE * bound,
-                               relax=())
-        if hausdorff(vertices, faces, work.vertices, work.faces, samples=samples).distance <= WORK_SHARE * bound:
-            q, wlocked, fid = _bounded_rounds(vertices, faces, work.vertices, work.faces,
-                                              np.sort(work.locked), target_faces, bound, samples, len(work.locked))
-            if fid.rounds > 0:
-                back = work.source_index  # working-mesh vertex -> input vertex
-                fid.working = len(work.faces)
-                return type(q)(q.vertices, q.faces, back[q.source_index], q.locked), np.sort(back[wlocked]), fid
-    q, locked, fid = _bounded_rounds(vertices, faces, vertices, faces, locked, target_faces, bound, samples, start)
+    q, locked, fid = _bounded_rounds(vertices, faces, locked, target_faces, bound, samples, start)
     if fid.rounds < 0:  # nothing held the bound: the input itself
         return _whole(vertices, faces, locked, bound, -fid.rounds, start)
     return q, locked, fid
@@ -245,16 +220,15 @@ def _whole(vertices, faces, locked, bound: float, rounds: int, start: int):
     return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps, comps, 0)
 
 
-def _bounded_rounds(in_vertices, in_faces, vertices, faces, locked, target_faces, bound, samples, start):
-    """bounded_qem's rounds on the mesh (vertices, faces), measured against the input (in_vertices,
-    in_faces), which may be the same mesh. Returns (QEMResult, locked, Fidelity); Fidelity.rounds is
-    negative (minus the rounds run) where no simplification held the bound."""
+def _bounded_rounds(vertices, faces, locked, target_faces, bound, samples, start):
+    """bounded_qem's rounds. Returns (QEMResult, locked, Fidelity); Fidelity.rounds is negative (minus
+    the rounds run) where no simplification held the bound."""
     from pdt.remesh.fidelity import components, hausdorff, self_intersections
 
     used = np.unique(faces)
     tree = cKDTree(vertices)
     bounded = bool(np.isfinite(bound))
-    comps_in = components(in_faces, len(in_vertices))
+    comps_in = components(faces, len(vertices))
     given = locked
     base_crossings: list[int] = []  # the input's own crossing pairs, counted once when first needed
 
@@ -262,9 +236,9 @@ def _bounded_rounds(in_vertices, in_faces, vertices, faces, locked, target_faces
         """(deviation, output pieces, crossing pairs beyond the input's own) of a QEM output."""
         crossing = self_intersections(q.vertices, q.faces)
         if len(crossing) and not base_crossings:
-            base_crossings.append(len(self_intersections(in_vertices, in_faces)))
+            base_crossings.append(len(self_intersections(vertices, faces)))
         extra = max(0, len(crossing) - (base_crossings[0] if base_crossings else 0))
-        return (hausdorff(in_vertices, in_faces, q.vertices, q.faces, bound, samples=samples),
+        return (hausdorff(vertices, faces, q.vertices, q.faces, bound, samples=samples),
                 components(q.faces, len(q.vertices)), extra, crossing)
 
     history: list[cKDTree] = []  # the stray points of each earlier round
