@@ -6,7 +6,7 @@ almost nothing beyond the sampling. The test split is never read here.
 
 joints: val = the `val` part of a fixed split of rigged characters (--data, --split-file) plus
         --procedural unseen procedural characters (seed --procedural-seed); grid = clustering
-        threshold x min cluster size; scored by IoU / precision / recall at 0.1 and 0.05.
+        threshold x min cluster size (x --core, x --centres); scored by IoU / precision / recall at 0.1 and 0.05.
 lines:  val = --procedural unseen procedural garments (seed --procedural-seed; the 12 shared
         GarmentCode garments are the test set and are never read here); grid = the density
         filter (keep a line point with at least K others within R, see pdt.lines.app); scored by
@@ -51,12 +51,31 @@ def lines_shapes(a):
     return {"procedural val": garment_shapes_procedural(a.procedural, a.procedural_seed)}
 
 
+def densest_centres(pts, clusters, radius):
+    """Each cluster's centre as the mean of its points within `radius` of its densest point (the point
+    with the most cluster neighbours within `radius`), instead of the mean of all its points: a clump
+    that a thin chain of stragglers joins to another keeps its centre on the clump."""
+    from scipy.spatial import cKDTree
+
+    out = []
+    for k in range(len(clusters)):
+        p = pts[clusters.labels == k]
+        tree = cKDTree(p)
+        counts = np.array([len(x) for x in tree.query_ball_point(p, radius)])
+        near = tree.query_ball_point(p[int(np.argmax(counts))], radius)
+        out.append(p[near].mean(axis=0))
+    return np.asarray(out).reshape(-1, 3)
+
+
 def joints_scores(pts, shape, setting):
     from pdt.evaluation.joint_metrics import joint_metrics
     from pdt.geometry.clustering import cluster
+    from pdt.lines.app import density_filter
 
-    thr, minc = setting
-    c = cluster(pts, thr, minc).centroids
+    thr, minc, core, centre = setting
+    kept = density_filter(pts, thr, core)  # core > 0: only points with >= core others within thr take part
+    cl = cluster(kept, thr, minc)
+    c = cl.centroids if centre == "centroid" else densest_centres(kept, cl, thr)
     m1, m5 = joint_metrics(c, shape.targets, 0.1), joint_metrics(c, shape.targets, 0.05)
     return {"IoU": m1["IoU"], "P": m1["precision"], "R": m1["recall"], "IoU@.05": m5["IoU"],
             "P@.05": m5["precision"], "#j": float(len(c)), "#true": float(len(shape.targets))}
@@ -86,6 +105,10 @@ def main() -> int:
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.01, 0.015, 0.02, 0.03, 0.04])
     ap.add_argument("--min-cluster", type=float, nargs="+", default=[1, 2, 4, 8, 16, 32],
                     help="joints: smallest cluster, as a count at N = 512 (scaled by N / 512)")
+    ap.add_argument("--core", type=int, nargs="+", default=[0],
+                    help="joints: only points with at least this many others within the threshold are clustered (0: all)")
+    ap.add_argument("--centres", nargs="+", choices=["centroid", "densest"], default=["centroid"],
+                    help="joints: a cluster's centre: the mean of its points, or of those near its densest point")
     ap.add_argument("--radii", type=float, nargs="+", default=[0.005, 0.01])
     ap.add_argument("--neighbours", type=int, nargs="+", default=[0, 2, 4, 8])
     ap.add_argument("--seed", type=int, default=0)
@@ -100,7 +123,8 @@ def main() -> int:
     sharp_done = False
     for n, steps in itertools.product(a.points, a.steps):
         if a.task == "joints":
-            grid = [(t, max(1, int(round(m * n / 512)))) for t in a.thresholds for m in a.min_cluster]
+            grid = [(t, max(1, int(round(m * n / 512))), k, c) for t in a.thresholds for m in a.min_cluster
+                    for k in a.core for c in a.centres]
         else:
             grid = [(r, k) for r in a.radii for k in a.neighbours if k or r == a.radii[0]]
         t0, results = time.time(), {}
@@ -127,7 +151,7 @@ def main() -> int:
         keys = list(next(iter(results.values()))[0][0].keys())
         print("| setting | " + " | ".join(f"{g}: {k}" for g in results for k in keys) + " |")
         print("|---|" + "---|" * (len(keys) * len(results)))
-        best, best_val, best_iou, best_iou_val = None, -1.0, None, -1.0
+        best, best_val, best_iou, best_iou_val, best_rule, best_rule_val = None, -1.0, None, -1.0, None, -1.0
         for i, g in enumerate(grid):
             cells, main = [], []
             for name, rows in results.items():
@@ -140,9 +164,15 @@ def main() -> int:
                 best, best_val = g, main[0]
             if a.task == "joints" and first["P"] >= 0.75 and first["IoU"] > best_iou_val:
                 best_iou, best_iou_val = g, first["IoU"]
+            if a.task == "joints" and first["P"] >= 0.75:  # the selection rule of docs/rigging.md
+                both = float(np.mean([np.mean([r[i]["IoU"] for r in rows]) for rows in results.values()]))
+                if both > best_rule_val:
+                    best_rule, best_rule_val = g, both
         print(f"best on {next(iter(results))} by mean of {' and '.join(head)}: {best} ({best_val:.3f})")
         if a.task == "joints":
             print(f"best IoU on {next(iter(results))} with precision >= 0.75: {best_iou} ({best_iou_val:.3f})")
+            print(f"best mean IoU over {' and '.join(results)} with {next(iter(results))} precision >= 0.75: "
+                  f"{best_rule} ({best_rule_val:.3f})")
     return 0
 
 
