@@ -117,6 +117,10 @@ class DataConfig:
     rotate_up: bool = False  # augment: random rotation about the up (y) axis
     scale_min: float = 1.0  # augment: random uniform scale in [scale_min, scale_max]
     scale_max: float = 1.0
+    # augment: an independent scale per axis, log-uniform in [1/(1+stretch), 1+stretch] (0: off), and
+    # a mirror of x with probability 1/2 (not in the paper; for the few real rigged characters)
+    stretch: float = 0.0
+    mirror: bool = False
     workers: int = 0  # DataLoader worker processes
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
@@ -133,6 +137,7 @@ class DataConfig:
         _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")
+        _check(math.isfinite(self.stretch) and self.stretch >= 0, "data.stretch must be a finite number >= 0")
         _check(self.num_critters >= 1, "data.num_critters must be >= 1")
         _check(self.path_repeat >= 1, "data.path_repeat must be >= 1")
         _check(self.num_points >= 1, "data.num_points must be >= 1")

@@ -74,7 +74,7 @@ def build_shapes(cfg: Config, progress: bool = False) -> ShapeDataset:
     shapes = load_shapes(cfg, progress)
     scale = (d.scale_min, d.scale_max) if (d.scale_min, d.scale_max) != (1.0, 1.0) else None
     return ShapeDataset(shapes, d.num_points, seed=d.seed, rotate_up=d.rotate_up, scale_range=scale,
-                        reference=d.reference)
+                        reference=d.reference, stretch=d.stretch, mirror=d.mirror)
 
 
 def _prepare_fused_attention(report: bool) -> None:

@@ -99,3 +99,40 @@ def test_corrupt_cache(tmp_path):
     path.write_bytes(b"not a zip")
     with pytest.raises(PdtError, match="delete it"):
         cached_shapes(path, lambda: [])
+
+
+def _signed_volume(v, f):
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def test_stretch_and_mirror_move_the_mesh_and_its_joints_together():
+    """data.stretch / data.mirror: the targets follow the mesh through the same affine map, a mirror
+    reverses the faces (normals stay outward, which the medial references rely on), and both vary."""
+    from pdt.data.characters import characters
+
+    shape = characters(1, 5)[0][0]
+    ds = ShapeDataset([shape], 256, stretch=0.3, mirror=True, rotate_up=True)
+    homog = np.c_[shape.vertices, np.ones(len(shape.vertices))]
+    vol = _signed_volume(shape.vertices, shape.faces)
+    mirrored, ratios = 0, set()
+    for k in range(16):
+        v, t, f = ds._augment(shape, np.random.default_rng(k))
+        a = np.linalg.lstsq(homog, v, rcond=None)[0]  # the affine map the mesh went through
+        np.testing.assert_allclose(homog @ a, v, atol=1e-9)
+        np.testing.assert_allclose(np.c_[shape.targets, np.ones(len(shape.targets))] @ a, t, atol=1e-9)
+        flip = np.linalg.det(a[:3]) < 0
+        mirrored += flip
+        assert np.array_equal(f, shape.faces[:, ::-1] if flip else shape.faces)
+        assert np.sign(_signed_volume(v, f)) == np.sign(vol) != 0
+        assert np.abs(v).max() <= 0.5 + 1e-9
+        ratios.add(round(float(np.ptp(v[:, 1]) / np.ptp(v, axis=0).max()), 3))
+    assert 0 < mirrored < 16 and len(ratios) > 8
+    with pytest.raises(PdtError):
+        ShapeDataset([shape], 16, stretch=-0.1)
+
+
+def test_stretch_changes_the_draws_of_a_seeded_dataset(shapes):
+    a = ShapeDataset(shapes, num_points=64, seed=2, rotate_up=True)
+    c = ShapeDataset(shapes, num_points=64, seed=2, rotate_up=True, stretch=0.2)
+    assert not torch.equal(a[1]["ref"], c[1]["ref"])

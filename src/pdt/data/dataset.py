@@ -39,7 +39,10 @@ class ShapeDataset(torch.utils.data.Dataset):
     body along its normal, `pdt.geometry.medial`); the normals stay the surface's.
     rotate_up: augment by a random rotation about the up axis (y).
     scale_range: augment by a uniform random scale in (lo, hi).
-    Both transform the mesh and its targets alike; if the shape then leaves the unit box
+    stretch: augment by an independent random scale per axis, log-uniform in [1/(1+stretch), 1+stretch]
+        (other body proportions from few real characters; 0: off).
+    mirror: augment by mirroring x with probability 1/2 (faces reversed, so normals stay outward).
+    All of them transform the mesh and its targets alike; if the shape then leaves the unit box
     [-0.5, 0.5]^3, it is re-normalised into it. length: items per epoch (default len(shapes)).
     """
 
@@ -52,6 +55,8 @@ class ShapeDataset(torch.utils.data.Dataset):
         scale_range: tuple[float, float] | None = None,
         length: int | None = None,
         reference: str = "surface",
+        stretch: float = 0.0,
+        mirror: bool = False,
     ):
         if not shapes:
             raise PdtError("dataset: no shapes given")
@@ -59,6 +64,8 @@ class ShapeDataset(torch.utils.data.Dataset):
             raise PdtError(f"dataset: num_points must be >= 1, got {num_points}")
         if scale_range is not None and not (0 < scale_range[0] <= scale_range[1]):
             raise PdtError(f"dataset: scale_range must be 0 < lo <= hi, got {scale_range}")
+        if not (np.isfinite(stretch) and stretch >= 0):
+            raise PdtError(f"dataset: stretch must be a finite number >= 0, got {stretch}")
         if length is not None and length < 1:
             raise PdtError(f"dataset: length must be >= 1, got {length}")
         for s in shapes:
@@ -69,6 +76,8 @@ class ShapeDataset(torch.utils.data.Dataset):
         self.seed = int(seed)
         self.rotate_up = rotate_up
         self.scale_range = scale_range
+        self.stretch = float(stretch)
+        self.mirror = bool(mirror)
         self.length = len(shapes) if length is None else int(length)
         if reference not in ("surface", "medial"):
             raise PdtError(f"dataset: reference must be surface or medial, got {reference!r}")
@@ -87,10 +96,10 @@ class ShapeDataset(torch.utils.data.Dataset):
         """One example of shape `shape_index` with all randomness from `rng` (used by the Trainer,
         which seeds `rng` from the global sample number so that resumed runs draw the same data)."""
         shape = self.shapes[shape_index]
-        vertices, targets = self._augment(shape, rng)
-        ref, normals, _ = sample_surface(vertices, shape.faces, self.num_points, rng)
+        vertices, targets, faces = self._augment(shape, rng)
+        ref, normals, _ = sample_surface(vertices, faces, self.num_points, rng)
         if self.reference == "medial":
-            ref = medial_points(vertices, shape.faces, ref, normals)[0]
+            ref = medial_points(vertices, faces, ref, normals)[0]
         x0, _ = match(ref, targets)
         return {
             "ref": torch.from_numpy(ref.astype(np.float32)),
@@ -106,23 +115,30 @@ class ShapeDataset(torch.utils.data.Dataset):
             key.append(int(worker.seed))
         return key
 
-    def _augment(self, shape: Shape, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Apply the same random rotation about y and scale to vertices (V, 3) and targets (K, 3)."""
-        vertices, targets = shape.vertices, shape.targets
-        if not self.rotate_up and self.scale_range is None:
-            return vertices, targets
+    def _augment(self, shape: Shape, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Apply the same random transform to vertices (V, 3) and targets (K, 3); returns them and the
+        faces (reversed where the transform mirrors). Options that are off draw no random numbers, so
+        existing runs draw the same data as before they existed."""
+        vertices, targets, faces = shape.vertices, shape.targets, shape.faces
+        if not self.rotate_up and self.scale_range is None and not self.stretch and not self.mirror:
+            return vertices, targets, faces
         m = np.eye(3)
+        if self.mirror and rng.random() < 0.5:
+            m = np.diag([-1.0, 1.0, 1.0])
+            faces = faces[:, ::-1]
+        if self.stretch:
+            m = np.diag(np.exp(rng.uniform(-1.0, 1.0, 3) * np.log1p(self.stretch))) @ m
         if self.rotate_up:
             a = rng.uniform(0.0, 2.0 * np.pi)
             c, s = np.cos(a), np.sin(a)
-            m = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+            m = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]) @ m
         if self.scale_range is not None:
             m = m * rng.uniform(*self.scale_range)
         vertices, targets = vertices @ m.T, targets @ m.T
         if np.abs(vertices).max() > 0.5 + 1e-9:
             norm = fit_unit_box(vertices)
             vertices, targets = norm.apply(vertices), norm.apply(targets)
-        return vertices, targets
+        return vertices, targets, faces
 
 
 CACHE_VERSION = 1
