@@ -31,7 +31,9 @@ NAMES = ["joints-tiny", "lines-tiny", "remesh-tiny"]
 # on the same machine. joints-tiny was retrained after the probes were removed (2026-12-21, 8000
 # steps): pinned from the code of its commit. (The first shipped joints model, at probes-last, gave
 # points 0 [0.0044155, 0.039579, -0.1915058] and sum |points| 41.80915.)
-RETRAINED_AFTER_REMOVAL = {"joints-tiny"}  # their stored configs never had the removed keys
+# their stored configs were written after the keys were removed: joints-tiny was retrained, lines-tiny
+# re-exported (same weights, at N = 2048, 2026-12-23)
+WRITTEN_AFTER_REMOVAL = {"joints-tiny", "lines-tiny"}
 PINNED = {
     "joints-tiny": ([[0.0068465, 0.0149554, -0.1856679], [0.0138018, 0.0734444, 0.1079554],
                      [0.0327094, -0.1996655, -0.0686391]], [0.0284938, 0.0319972, -0.0919562], 40.79317),
@@ -58,12 +60,12 @@ def test_every_shipped_checkpoint_is_pinned():
 @pytest.mark.parametrize("name", NAMES)
 def test_shipped_checkpoint_loads_into_the_plain_modules(name):
     """Its stored config carries the removed keys at their defaults (so loading exercises the drop),
-    unless it was trained after their removal, and its EMA tensor names are exactly the bare network's state dict (load_weights is strict)."""
+    unless it was written after their removal, and its EMA tensor names are exactly the bare network's state dict (load_weights is strict)."""
     with safe_open(str(_path(name)), framework="pt") as f:
         stored = json.loads(f.metadata()["config"])
     for section, keys in REMOVED_KEYS.items():
         for key, default in keys.items():
-            if name in RETRAINED_AFTER_REMOVAL:
+            if name in WRITTEN_AFTER_REMOVAL:
                 assert key not in stored[section]
             else:
                 assert stored[section][key] == default
