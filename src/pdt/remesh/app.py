@@ -199,32 +199,10 @@ def bounded_qem(vertices: np.ndarray, faces: np.ndarray, locked: np.ndarray, *, 
     with the given locks alone at that tolerance (the added locks can be what strays: a lone locked vertex
     in a dense region pulls long faces around it over air), and if that strays too, the output is
     the input itself, so the bound always holds. Returns (QEMResult, locked indices, Fidelity)."""
-    locked = np.unique(np.asarray(locked, dtype=np.int64))
-    start = len(locked)
-    q, locked, fid = _bounded_rounds(vertices, faces, locked, target_faces, bound, samples, start)
-    if fid.rounds < 0:  # nothing held the bound: the input itself
-        return _whole(vertices, faces, locked, bound, -fid.rounds, start)
-    return q, locked, fid
-
-
-def _whole(vertices, faces, locked, bound: float, rounds: int, start: int):
-    """The input itself as bounded_qem's output (no simplification held the bound)."""
-    from pdt.geometry.qem import QEMResult
-    from pdt.remesh.fidelity import components
-
-    keep = np.unique(faces)
-    index = np.full(len(vertices), -1, dtype=np.int64)
-    index[keep] = np.arange(len(keep))
-    q = QEMResult(vertices[keep], index[faces], keep, index[locked[index[locked] >= 0]])
-    comps = components(faces, len(vertices))
-    return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps, comps, 0)
-
-
-def _bounded_rounds(vertices, faces, locked, target_faces, bound, samples, start):
-    """bounded_qem's rounds. Returns (QEMResult, locked, Fidelity); Fidelity.rounds is negative (minus
-    the rounds run) where no simplification held the bound."""
     from pdt.remesh.fidelity import components, hausdorff, self_intersections
 
+    locked = np.unique(np.asarray(locked, dtype=np.int64))
+    start = len(locked)
     used = np.unique(faces)
     tree = cKDTree(vertices)
     bounded = bool(np.isfinite(bound))
@@ -264,8 +242,7 @@ def _bounded_rounds(vertices, faces, locked, target_faces, bound, samples, start
             fid = Fidelity(dev.distance, bound, len(given) - start, rounds + 1, comps_in, comps_out, extra_crossings)
             if dev.distance <= bound and extra_crossings == 0 and comps_out >= comps_in:
                 return q, given, fid
-            fid.rounds = -fid.rounds  # no simplification held the bound
-            return q, locked, fid
+            return _whole(vertices, faces, locked, bound, rounds + 1, start, comps_in)  # no simplification held the bound
         # output surface over air: lock input vertices where the output should have followed the input,
         # at the closest input points (the stray point itself can lie nearer another part of the input)
         stray = [dev.far_input, dev.far_output_on_input]
@@ -281,6 +258,17 @@ def _bounded_rounds(vertices, faces, locked, target_faces, bound, samples, start
         history.append(cKDTree(pts))
         locked = np.union1d(locked, new)
     raise AssertionError("unreachable")
+
+
+def _whole(vertices, faces, locked, bound: float, rounds: int, start: int, comps: int):
+    """The input itself (of `comps` pieces) as bounded_qem's output (no simplification held the bound)."""
+    from pdt.geometry.qem import QEMResult
+
+    keep = np.unique(faces)
+    index = np.full(len(vertices), -1, dtype=np.int64)
+    index[keep] = np.arange(len(keep))
+    q = QEMResult(vertices[keep], index[faces], keep, index[locked[index[locked] >= 0]])
+    return q, keep, Fidelity(0.0, bound, len(keep) - start, rounds, comps, comps, 0)
 
 
 def _lock_more(vertices, tree: cKDTree, pts: np.ndarray, seen: np.ndarray, locked: np.ndarray,
