@@ -104,3 +104,34 @@ def test_non_manifold_input_keeps_every_part():
     assert len(r.vertices) == 14, "all unlocked vertices collapsed"
     out = trimesh.Trimesh(r.vertices, r.faces, process=False)
     assert out.area == pytest.approx(both.area, rel=1e-6), "no face dropped: both cubes kept whole"
+
+
+@pytest.mark.parametrize("jitter", [0.0, None])
+def test_tolerance_holds_on_exactly_degenerate_flat_parts(monkeypatch, jitter):
+    # a procedural artist shape densified on a 24^3 grid and split at exact edge midpoints: its flat parts
+    # are full of exactly collinear and coplanar vertices. On exact positions OpenMesh's Hausdorff module
+    # let input vertices end up 1.89 times its tolerance from the output; on the jittered positions that
+    # _one_pass hands it, every input vertex stays within it, and the output is still made of exact inputs.
+    import pdt.geometry.qem as q
+    from scipy.spatial import cKDTree
+
+    from pdt.data.artist_procedural import artist_shapes
+    from pdt.geometry.densify import densify
+    from pdt.remesh.fidelity import _closest
+
+    if jitter is not None:
+        monkeypatch.setattr(q, "JITTER", jitter)
+    shape = artist_shapes(1, seed=2)[0]
+    v, f = densify(shape.vertices, shape.faces, resolution=24)
+    v, f = trimesh.remesh.subdivide(v, f)
+    assert len(f) == 8096
+    locked = np.unique(cKDTree(v).query(shape.vertices)[1])
+    tol = 0.006 * float(np.linalg.norm(np.ptp(v, axis=0)))
+    r = constrained_qem(v, f, locked, tolerance=tol, relax=())
+    worst = _closest(v, r.vertices, r.faces)[0].max() / tol
+    if jitter == 0.0:  # the control: exact positions, the failure this guards against
+        assert worst > 1.5, worst
+    else:
+        assert worst <= 1.0, worst
+        assert np.array_equal(r.vertices, np.asarray(v)[r.source_index]), "outputs are exact input vertices"
+        assert np.array_equal(r.vertices[r.locked], np.asarray(v)[locked])

@@ -177,14 +177,18 @@ def test_a_dense_input_is_simplified_not_returned_whole():
     assert row["error"] <= MAX_ERROR * 1.1 and row["crossings"] == 0 and row["pieces"][1] >= row["pieces"][0], row
 
 
-def test_when_the_added_locks_stray_the_given_ones_alone_are_tried_before_the_whole_input():
+def test_when_the_added_locks_stray_the_given_ones_alone_are_tried_before_the_whole_input(monkeypatch):
     """On this densified shape (the profile's, at 38k faces) with the artist's own vertices as
-    keypoints, the added locks kept the output over the bound for all ten rounds (each lone locked
-    vertex pulls long faces over air) and the input came back whole. The given locks alone with
-    the last round's tolerance hold the bound: the output must come back simplified."""
+    keypoints, decimated on its exact positions (JITTER 0: the exactly collinear vertices of its
+    split flat parts, on which OpenMesh's Hausdorff module does not hold its tolerance), the added
+    locks kept the output over the bound for all ten rounds (each lone locked vertex pulls long faces
+    over air) and the input came back whole. The given locks alone with the last round's tolerance
+    hold the bound: the output must come back simplified. With the default jitter the first round
+    holds it."""
     import trimesh
     from scipy.spatial import cKDTree
 
+    import pdt.geometry.qem as qem_module
     from pdt.data.artist_procedural import artist_shapes
     from pdt.remesh import app
 
@@ -196,6 +200,9 @@ def test_when_the_added_locks_stray_the_given_ones_alone_are_tried_before_the_wh
     keys = np.unique(cKDTree(v).query(s.vertices)[1])
     diag = float(np.linalg.norm(np.ptp(v, axis=0)))
     bound = app.BOUND_MARGIN * MAX_ERROR * diag
+    default = app.bounded_qem(v, f, keys, bound=bound)
+    assert default[2].rounds == 1 and len(default[0].faces) < 0.1 * len(f), default[2]
+    monkeypatch.setattr(qem_module, "JITTER", 0.0)
     q, locked, fid = app.bounded_qem(v, f, keys, bound=bound)
     assert len(q.faces) < 0.1 * len(f) and fid.rounds == app.MAX_ROUNDS + 1 and fid.added == 0, (len(q.faces), fid)
     assert np.array_equal(np.sort(locked), np.sort(keys))

@@ -27,6 +27,14 @@ class QEMResult:
     locked: np.ndarray  # (K,) output indices of the locked input vertices, in the order given
 
 
+# The vertex offset OpenMesh decimates with, as a share of the extent (see _one_pass). On the remesh
+# profile's 125,184-face input (flat parts split at exact edge midpoints), with its 97 keypoints locked
+# and a tolerance of 0.6% of the diagonal: exact positions left 286 input vertices beyond the tolerance,
+# up to 2.05 times it, and 1181 output vertices; an offset of 1e-9 to 1e-6 of the extent left none
+# beyond it (at most 0.9995 times) and 536-548 vertices (tests/geometry/test_qem.py).
+JITTER = 1e-8
+
+
 def _openmesh():
     try:
         import openmesh
@@ -52,8 +60,16 @@ def _check(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndar
 def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, deviation, tolerance=None):
     """One decimation on a fresh OpenMesh mesh (a second decimater on the same mesh crashes OpenMesh).
     tolerance: refuse collapses that leave a removed vertex farther than this from the surface
-    (OpenMesh's Hausdorff module)."""
-    mesh = om.TriMesh(vertices, faces)
+    (OpenMesh's Hausdorff module).
+
+    OpenMesh sees the vertices moved by a seeded random offset of JITTER times the extent, and the
+    output takes its positions from the input by index, so they are exact. The offset breaks exact
+    degeneracies (collinear and coplanar vertices, as on subdivided or voxel-aligned flat parts):
+    with them, OpenMesh's Hausdorff module has let removed vertices end up 60 times its tolerance
+    away, and more vertices stayed (see JITTER)."""
+    scale = float(np.ptp(vertices, axis=0).max()) if len(vertices) else 0.0
+    moved = vertices + np.random.default_rng(0).uniform(-1.0, 1.0, vertices.shape) * (JITTER * scale)
+    mesh = om.TriMesh(moved, faces)
     mesh.set_vertex_property_array("src", np.arange(mesh.n_vertices(), dtype=np.float64))
     mesh.request_face_normals()
     mesh.update_face_normals()
@@ -77,7 +93,7 @@ def _one_pass(om, vertices, faces, locked_idx, target_vertices, target_faces, de
         dec.decimate_to(int(target_vertices))
     mesh.garbage_collection()  # renumbers (not order-preserving): the "src" property keeps the input index
     src = np.asarray(mesh.vertex_property_array("src")).reshape(-1).round().astype(np.int64)
-    out_v = np.asarray(mesh.points(), dtype=np.float64)
+    out_v = vertices[src]  # the exact input positions, not the jittered ones OpenMesh worked on
     out_f = np.asarray(mesh.face_vertex_indices(), dtype=np.int64).reshape(-1, 3)
     return out_v, out_f, src
 
