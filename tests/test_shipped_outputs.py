@@ -32,8 +32,8 @@ NAMES = ["joints-tiny", "lines-tiny", "remesh-tiny"]
 # steps): pinned from the code of its commit. (The first shipped joints model, at probes-last, gave
 # points 0 [0.0044155, 0.039579, -0.1915058] and sum |points| 41.80915.)
 # their stored configs were written after the keys were removed: joints-tiny was retrained, lines-tiny
-# re-exported (same weights, at N = 2048, 2026-12-23)
-WRITTEN_AFTER_REMOVAL = {"joints-tiny", "lines-tiny"}
+# re-exported (same weights, at N = 2048, 2026-12-23), remesh-tiny re-exported (same weights, 25 steps, 2026-12-24)
+WRITTEN_AFTER_REMOVAL = {"joints-tiny", "lines-tiny", "remesh-tiny"}
 PINNED = {
     "joints-tiny": ([[0.0068465, 0.0149554, -0.1856679], [0.0138018, 0.0734444, 0.1079554],
                      [0.0327094, -0.1996655, -0.0686391]], [0.0284938, 0.0319972, -0.0919562], 40.79317),

@@ -199,7 +199,7 @@ def test_builtin_checkpoint_remeshes_a_held_out_mesh(tmp_path):
 
     ckpt = builtin_checkpoint("remesh")
     model = pdt_api.load(ckpt)
-    assert model.config.sample.steps == 100 and model.step > 0
+    assert model.config.sample.steps == 25 and model.step > 0
     test = split_by_file(find_meshes(LOWPOLY), seed=0, test_fraction=0.1, root=LOWPOLY)["test"]
     shape = load_artist_mesh(next(p for p in test if p.name == "benchCushion.glb"))
     dense = Mesh(*densify(shape.vertices, shape.faces, resolution=64))
