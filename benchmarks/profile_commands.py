@@ -65,7 +65,9 @@ def remesh_input(target: int):
     from pdt.geometry.densify import densify
 
     s = artist_shapes(1, seed=7)[0]
-    res = 24 if target < 4000 else 48
+    # the densify grid sets the base face count (about 7.8k faces at 48, 15.7k at 68), and each split
+    # multiplies it by 4: 48 reaches 125k and 501k, 68 reaches 1.0M
+    res = 24 if target < 4000 else 68 if target >= 700_000 else 48
     v, f = densify(s.vertices, s.faces, resolution=res)
     return subdivided(v, f, target)
 
