@@ -124,7 +124,7 @@ def test_tolerance_holds_on_exactly_degenerate_flat_parts(monkeypatch, jitter):
     shape = artist_shapes(1, seed=2)[0]
     v, f = densify(shape.vertices, shape.faces, resolution=24)
     v, f = trimesh.remesh.subdivide(v, f)
-    assert len(f) == 8096
+    assert len(f) > 6000  # 8,096 with the libraries of 2026-12-24
     locked = np.unique(cKDTree(v).query(shape.vertices)[1])
     tol = 0.006 * float(np.linalg.norm(np.ptp(v, axis=0)))
     r = constrained_qem(v, f, locked, tolerance=tol, relax=())
