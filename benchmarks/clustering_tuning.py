@@ -67,15 +67,76 @@ def densest_centres(pts, clusters, radius):
     return np.asarray(out).reshape(-1, 3)
 
 
-def joints_scores(pts, shape, setting):
-    from pdt.evaluation.joint_metrics import joint_metrics
+def ensemble_spec(text: str) -> tuple[int, bool, int]:
+    """'K' / 'Km' (K passes, half of them mirrored) pool the passes' points; 'KvV' / 'KmvV' cluster each
+    pass alone and keep a joint where at least V passes put one within --vote-radius."""
+    import re
+
+    m = re.fullmatch(r"(\d+)(m?)(?:v(\d+))?", text)
+    k, mirror, votes = (int(m[1]), bool(m[2]), int(m[3] or 0)) if m else (0, False, 0)
+    if k < 1 or (mirror and k % 2) or votes > k:
+        raise SystemExit(f"--passes {text}: K[m][vV], K >= 1 (even where mirrored), V <= K")
+    return k, mirror, votes
+
+
+def voted_centres(centres: list[np.ndarray], radius: float, votes: int) -> np.ndarray:
+    """Pool the passes' joints, link those within `radius`, keep a group that `votes` passes or more
+    share; its centre is the mean of its joints."""
+    from pdt.geometry.clustering import cluster
+
+    pooled = np.concatenate(centres)
+    owner = np.concatenate([np.full(len(c), i) for i, c in enumerate(centres)])
+    groups = cluster(pooled, radius, 1)
+    keep = [k for k in range(len(groups)) if len(set(owner[groups.labels == k])) >= votes]
+    return np.asarray([pooled[groups.labels == k].mean(axis=0) for k in keep]).reshape(-1, 3)
+
+
+def sample_passes(model, shape, n, steps, sga, seed, specs):
+    """The sampled points of each pass any ensemble in `specs` needs: ('plain', i) uses seed + i on the
+    mesh as it is, ('mirror', i) seed + i on the mesh mirrored in x (winding flipped so that it stays
+    outward), its points mirrored back."""
+    need = set()
+    for k, mirror, _ in specs:
+        need |= {("mirror" if mirror and i % 2 else "plain", i) for i in range(k)}
+    flip = np.array([-1.0, 1.0, 1.0])
+    out = {}
+    for kind, i in sorted(need):
+        mesh = Mesh(shape.vertices, shape.faces) if kind == "plain" else \
+            Mesh(shape.vertices * flip, shape.faces[:, ::-1].copy())
+        pts = api.sample(model, mesh, num_points=n, steps=steps, sga=sga, seed=seed + i).points
+        out[kind, i] = pts if kind == "plain" else pts * flip
+    return out
+
+
+def ensemble_points(passes, spec):
+    k, mirror = spec[:2]
+    return np.concatenate([passes["mirror" if mirror and i % 2 else "plain", i] for i in range(k)])
+
+
+def joint_centres(pts, setting):
     from pdt.geometry.clustering import cluster
     from pdt.lines.app import density_filter
 
     thr, minc, core, centre = setting
     kept = density_filter(pts, thr, core)  # core > 0: only points with >= core others within thr take part
     cl = cluster(kept, thr, minc)
-    c = cl.centroids if centre == "centroid" else densest_centres(kept, cl, thr)
+    return cl.centroids if centre == "centroid" else densest_centres(kept, cl, thr)
+
+
+def ensemble_scores(runs, shape, setting, spec, vote_radius):
+    k, mirror, votes = spec
+    if not votes:  # pooled: the min cluster and core count scale with the passes
+        thr, minc, core, centre = setting
+        return joints_scores(ensemble_points(runs, spec), shape, (thr, minc * k, core * k, centre))
+    names = ["mirror" if mirror and i % 2 else "plain" for i in range(k)]
+    centres = [joint_centres(runs[nm, i], setting) for i, nm in enumerate(names)]
+    return joints_scores(None, shape, setting, centres=voted_centres(centres, vote_radius, votes))
+
+
+def joints_scores(pts, shape, setting, centres=None):
+    from pdt.evaluation.joint_metrics import joint_metrics
+
+    c = joint_centres(pts, setting) if centres is None else centres
     m1, m5 = joint_metrics(c, shape.targets, 0.1), joint_metrics(c, shape.targets, 0.05)
     return {"IoU": m1["IoU"], "P": m1["precision"], "R": m1["recall"], "IoU@.05": m5["IoU"],
             "P@.05": m5["precision"], "#j": float(len(c)), "#true": float(len(shape.targets))}
@@ -111,6 +172,13 @@ def main() -> int:
                     help="joints: a cluster's centre: the mean of its points, or of those near its densest point")
     ap.add_argument("--radii", type=float, nargs="+", default=[0.005, 0.01])
     ap.add_argument("--neighbours", type=int, nargs="+", default=[0, 2, 4, 8])
+    ap.add_argument("--passes", nargs="+", default=["1"],
+                    help="joints: test-time ensembles, each the union of several sampling passes (seeds seed, "
+                         "seed+1, ...) clustered together with the min cluster times the pass count: '2' two "
+                         "plain passes, '2m' one plain and one on the x-mirrored mesh (mirrored back), '4m' "
+                         "two of each")
+    ap.add_argument("--vote-radius", type=float, default=0.04,
+                    help="joints, voted ensembles: passes' joints within this distance are one joint")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     print_header(f"{a.task} inference tuning on validation shapes: {a.checkpoint}")
@@ -123,14 +191,21 @@ def main() -> int:
     sharp_done = False
     for n, steps in itertools.product(a.points, a.steps):
         if a.task == "joints":
+            specs = [ensemble_spec(p) for p in a.passes]
             grid = [(t, max(1, int(round(m * n / 512))), k, c) for t in a.thresholds for m in a.min_cluster
                     for k in a.core for c in a.centres]
+            if a.passes != ["1"]:  # (setting, ensemble)
+                grid = [g + (p,) for p in a.passes for g in grid]
         else:
             grid = [(r, k) for r in a.radii for k in a.neighbours if k or r == a.radii[0]]
         t0, results = time.time(), {}
         for name, shapes in groups.items():
             rows = []
             for shape in shapes:
+                if a.task == "joints" and a.passes != ["1"]:
+                    runs = sample_passes(model, shape, n, steps, sga, a.seed, specs)
+                    rows.append([ensemble_scores(runs, shape, g[:4], ensemble_spec(g[4]), a.vote_radius) for g in grid])
+                    continue
                 res = api.sample(model, Mesh(shape.vertices, shape.faces), num_points=n, steps=steps, sga=sga,
                                  seed=a.seed)
                 rows.append([score(res.points, shape, g) for g in grid])
