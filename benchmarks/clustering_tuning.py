@@ -6,7 +6,9 @@ almost nothing beyond the sampling. The test split is never read here.
 
 joints: val = the `val` part of a fixed split of rigged characters (--data, --split-file) plus
         --procedural unseen procedural characters (seed --procedural-seed); grid = clustering
-        threshold x min cluster size (x --core, x --centres); scored by IoU / precision / recall at 0.1 and 0.05.
+        threshold x min cluster size (x --core, x --centres, x --passes); scored by IoU / precision /
+        recall at 0.1 and 0.05. `--real-split train` scores the real TRAINING characters instead, to
+        see how well a model fits what it trained on; never use it to choose a setting.
 lines:  val = --procedural unseen procedural garments (seed --procedural-seed; the 12 shared
         GarmentCode garments are the test set and are never read here); grid = the density
         filter (keep a line point with at least K others within R, see pdt.lines.app); scored by
@@ -40,9 +42,11 @@ def joints_shapes(a):
     from pdt.data.characters import characters
     from pdt.data.rigged import rigged_characters
 
-    real = [s for s, _ in rigged_characters(a.data, split="val", split_file=a.split_file)] if a.data else []
+    real = [s for s, _ in rigged_characters(a.data, split=a.real_split, split_file=a.split_file)] if a.data else []
+    if a.real_limit:
+        real = real[:a.real_limit]
     proc = [s for s, _ in characters(a.procedural, a.procedural_seed)] if a.procedural else []
-    return {"real val": real, "procedural val": proc}
+    return {f"real {a.real_split}": real, "procedural val": proc}
 
 
 def lines_shapes(a):
@@ -159,6 +163,10 @@ def main() -> int:
     ap.add_argument("checkpoint")
     ap.add_argument("--data", default=None)
     ap.add_argument("--split-file", default="rigs-v1")
+    ap.add_argument("--real-split", choices=["val", "train"], default="val",
+                    help="joints: the part of the split the real characters come from; 'train' measures how "
+                         "well a model fits the characters it trained on (never for choosing settings)")
+    ap.add_argument("--real-limit", type=int, default=0, help="joints: only the first this many real characters")
     ap.add_argument("--procedural", type=int, default=10)
     ap.add_argument("--procedural-seed", type=int, default=2001)
     ap.add_argument("--points", type=int, nargs="+", default=[512])
