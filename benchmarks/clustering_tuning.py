@@ -95,13 +95,17 @@ def voted_centres(centres: list[np.ndarray], radius: float, votes: int) -> np.nd
     return np.asarray([pooled[groups.labels == k].mean(axis=0) for k in keep]).reshape(-1, 3)
 
 
+def pass_names(spec) -> list[tuple[str, int]]:
+    """The passes of an ensemble: ('plain', i) or ('mirror', i) for i < K; mirrored ones alternate."""
+    k, mirror = spec[:2]
+    return [("mirror" if mirror and i % 2 else "plain", i) for i in range(k)]
+
+
 def sample_passes(model, shape, n, steps, sga, seed, specs):
     """The sampled points of each pass any ensemble in `specs` needs: ('plain', i) uses seed + i on the
     mesh as it is, ('mirror', i) seed + i on the mesh mirrored in x (winding flipped so that it stays
     outward), its points mirrored back."""
-    need = set()
-    for k, mirror, _ in specs:
-        need |= {("mirror" if mirror and i % 2 else "plain", i) for i in range(k)}
+    need = {p for spec in specs for p in pass_names(spec)}
     flip = np.array([-1.0, 1.0, 1.0])
     out = {}
     for kind, i in sorted(need):
@@ -113,8 +117,7 @@ def sample_passes(model, shape, n, steps, sga, seed, specs):
 
 
 def ensemble_points(passes, spec):
-    k, mirror = spec[:2]
-    return np.concatenate([passes["mirror" if mirror and i % 2 else "plain", i] for i in range(k)])
+    return np.concatenate([passes[p] for p in pass_names(spec)])
 
 
 def joint_centres(pts, setting):
@@ -128,12 +131,11 @@ def joint_centres(pts, setting):
 
 
 def ensemble_scores(runs, shape, setting, spec, vote_radius):
-    k, mirror, votes = spec
+    k, _, votes = spec
     if not votes:  # pooled: the min cluster and core count scale with the passes
         thr, minc, core, centre = setting
         return joints_scores(ensemble_points(runs, spec), shape, (thr, minc * k, core * k, centre))
-    names = ["mirror" if mirror and i % 2 else "plain" for i in range(k)]
-    centres = [joint_centres(runs[nm, i], setting) for i, nm in enumerate(names)]
+    centres = [joint_centres(runs[p], setting) for p in pass_names(spec)]
     return joints_scores(None, shape, setting, centres=voted_centres(centres, vote_radius, votes))
 
 
@@ -181,15 +183,16 @@ def main() -> int:
     ap.add_argument("--radii", type=float, nargs="+", default=[0.005, 0.01])
     ap.add_argument("--neighbours", type=int, nargs="+", default=[0, 2, 4, 8])
     ap.add_argument("--passes", nargs="+", default=["1"],
-                    help="joints: test-time ensembles, each the union of several sampling passes (seeds seed, "
-                         "seed+1, ...) clustered together with the min cluster times the pass count: '2' two "
-                         "plain passes, '2m' one plain and one on the x-mirrored mesh (mirrored back), '4m' "
-                         "two of each")
+                    help="joints: test-time ensembles of sampling passes (seeds seed, seed+1, ...): 'K' K "
+                         "plain passes, 'Km' half of them on the x-mirrored mesh (mirrored back), pooled and "
+                         "clustered with the min cluster times K; 'KvV' / 'KmvV' each pass clustered alone, a "
+                         "joint kept where V passes agree (--vote-radius); '1' a single pass")
     ap.add_argument("--vote-radius", type=float, default=0.04,
                     help="joints, voted ensembles: passes' joints within this distance are one joint")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    print_header(f"{a.task} inference tuning on validation shapes: {a.checkpoint}")
+    where = "validation shapes" if a.task == "lines" or a.real_split == "val" else "real TRAINING characters (a fit check)"
+    print_header(f"{a.task} inference tuning on {where}: {a.checkpoint}")
     model = api.load(a.checkpoint)
     print(f"checkpoint step {model.step}, trained N = {model.config.data.num_points}")
     groups = joints_shapes(a) if a.task == "joints" else lines_shapes(a)
