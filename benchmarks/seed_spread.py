@@ -6,7 +6,9 @@ the shapes (from the per-shape CSVs beside the reports), then across seeds the m
         benchmarks/results/remesh_test_lowpoly-v1_seed1.csv benchmarks/results/remesh_test_lowpoly-v1_seed2.csv \
         --method pdt --against refsnap qem > benchmarks/results/remesh_test_lowpoly-v1_seeds.md
 
-Writes nothing but stdout. Every CSV must hold the same shapes (the same split, seeds differing).
+Writes nothing but stdout. Every CSV must hold the same shapes (the same split, seeds differing),
+or, with --common, the means are taken over the shapes that all of them hold and the others are
+named (a shape can fail to densify under one seed and not another).
 """
 from __future__ import annotations
 
@@ -18,15 +20,19 @@ from collections import defaultdict
 METRICS = ("artist_recall", "artist_precision", "CD", "1-NNA", "V")
 
 
-def means(path: str) -> tuple[dict[str, dict[str, float]], set[str]]:
-    sums: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    shapes = set()
+def read_rows(path: str) -> list[dict[str, str]]:
     with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            shapes.add(row["shape"])
+        return list(csv.DictReader(f))
+
+
+def means(rows: list[dict[str, str]], keep: set[str]) -> dict[str, dict[str, float]]:
+    """Each method's mean of each metric over the rows whose shape is in `keep`."""
+    sums: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for row in rows:
+        if row["shape"] in keep:
             for m in METRICS:
                 sums[row["method"]][m].append(float(row[m]))
-    return {meth: {m: sum(v) / len(v) for m, v in d.items()} for meth, d in sums.items()}, shapes
+    return {meth: {m: sum(v) / len(v) for m, v in d.items()} for meth, d in sums.items()}
 
 
 def main() -> int:
@@ -34,14 +40,24 @@ def main() -> int:
     ap.add_argument("csv", nargs="+", help="one per-shape CSV per seed")
     ap.add_argument("--method", default="pdt")
     ap.add_argument("--against", nargs="+", default=["refsnap", "qem"])
+    ap.add_argument("--common", action="store_true",
+                    help="average over the shapes every CSV holds (and name the others) instead of failing")
     a = ap.parse_args()
-    runs = [means(p) for p in a.csv]
-    if len({frozenset(s) for _, s in runs}) != 1:
-        print("error: the CSVs do not hold the same shapes", file=sys.stderr)
+    tables = [read_rows(p) for p in a.csv]
+    shape_sets = [{row["shape"] for row in rows} for rows in tables]
+    common = set.intersection(*shape_sets)
+    dropped = sorted(set.union(*shape_sets) - common)
+    if dropped and not a.common:
+        print(f"error: the CSVs do not hold the same shapes ({len(dropped)} differ, e.g. {dropped[0]}); "
+              "--common averages over the shapes all of them hold", file=sys.stderr)
         return 1
-    print(f"# Seed spread over {len(runs)} runs ({len(runs[0][1])} shapes each)\n")
+    runs = [(means(rows, common), common) for rows in tables]
+    print(f"# Seed spread over {len(runs)} runs ({len(common)} shapes each)\n")
     print("command: python " + " ".join(sys.argv) + "\n")
-    methods = list(runs[0][0])
+    for shape in dropped:
+        held = [p.rsplit("/", 1)[-1] for p, s in zip(a.csv, shape_sets) if shape in s]
+        print(f"left out (not in every CSV): {shape}, held by {', '.join(held)}\n")
+    methods = [meth for meth in runs[0][0] if all(meth in r for r, _ in runs)]  # those every run holds
     print("| method | " + " | ".join(f"{m}: mean | {m}: range" for m in METRICS) + " |")
     print("|---|" + "---|---|" * len(METRICS))
     for meth in methods:
