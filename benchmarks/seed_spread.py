@@ -51,26 +51,31 @@ def main() -> int:
         print(f"error: the CSVs do not hold the same shapes ({len(dropped)} differ, e.g. {dropped[0]}); "
               "--common averages over the shapes all of them hold", file=sys.stderr)
         return 1
-    runs = [(means(rows, common), common) for rows in tables]
+    runs = [means(rows, common) for rows in tables]
+    methods = [meth for meth in runs[0] if all(meth in r for r in runs)]  # those every run holds
+    missing = [m for m in [a.method, *a.against] if m not in methods]
+    if missing:
+        print(f"error: method {missing[0]!r} is not in every CSV (all hold: {', '.join(methods) or 'none'})",
+              file=sys.stderr)
+        return 1
     print(f"# Seed spread over {len(runs)} runs ({len(common)} shapes each)\n")
     print("command: python " + " ".join(sys.argv) + "\n")
     for shape in dropped:
         held = [p.rsplit("/", 1)[-1] for p, s in zip(a.csv, shape_sets) if shape in s]
         print(f"left out (not in every CSV): {shape}, held by {', '.join(held)}\n")
-    methods = [meth for meth in runs[0][0] if all(meth in r for r, _ in runs)]  # those every run holds
     print("| method | " + " | ".join(f"{m}: mean | {m}: range" for m in METRICS) + " |")
     print("|---|" + "---|---|" * len(METRICS))
     for meth in methods:
         cells = []
         for m in METRICS:
-            v = [r[meth][m] for r, _ in runs]
+            v = [r[meth][m] for r in runs]
             cells += [f"{sum(v) / len(v):.4g}", f"{max(v) - min(v):.3g}"]
         print(f"| {meth} | " + " | ".join(cells) + " |")
     print(f"\nPer seed, {a.method} minus each other method (paired: same seed, same shapes):\n")
     print("| against | seed run | " + " | ".join(METRICS[:2]) + " |")
     print("|---|---|---|---|")
     for other in a.against:
-        for path, (r, _) in zip(a.csv, runs):
+        for path, r in zip(a.csv, runs):
             d = [r[a.method][m] - r[other][m] for m in METRICS[:2]]
             print(f"| {other} | {path.rsplit('/', 1)[-1]} | " + " | ".join(f"{x:+.4f}" for x in d) + " |")
     return 0
