@@ -1,6 +1,6 @@
 """Tune a joints or lines model's inference settings on VALIDATION shapes only.
 
-Every validation shape is transformed once per (N reference points, sampling steps); the
+Every validation shape is transformed once per (N reference points, sampling steps, sampler); the
 transformed points are then post-processed with every setting of the grid, so the grid costs
 almost nothing beyond the sampling. The test split is never read here.
 
@@ -14,7 +14,7 @@ lines:  val = --procedural unseen procedural garments (seed --procedural-seed; t
         filter (keep a line point with at least K others within R, see pdt.lines.app); scored by
         F at 0.01 and 0.02.
 
-Prints one table per (N, steps) and the best setting by the mean of the two headline scores, and
+Prints one table per (N, steps, sampler) and the best setting by the mean of the two headline scores, and
 writes nothing but stdout (tee it into benchmarks/results/).
 
     python benchmarks/clustering_tuning.py joints CKPT --data ../shared/data/rigs --split-file rigs-v1 \
@@ -101,7 +101,7 @@ def pass_names(spec) -> list[tuple[str, int]]:
     return [("mirror" if mirror and i % 2 else "plain", i) for i in range(k)]
 
 
-def sample_passes(model, shape, n, steps, sga, seed, specs):
+def sample_passes(model, shape, n, steps, sga, seed, specs, sampler=None):
     """The sampled points of each pass any ensemble in `specs` needs: ('plain', i) uses seed + i on the
     mesh as it is, ('mirror', i) seed + i on the mesh mirrored in x (winding flipped so that it stays
     outward), its points mirrored back."""
@@ -111,7 +111,7 @@ def sample_passes(model, shape, n, steps, sga, seed, specs):
     for kind, i in sorted(need):
         mesh = Mesh(shape.vertices, shape.faces) if kind == "plain" else \
             Mesh(shape.vertices * flip, shape.faces[:, ::-1].copy())
-        pts = api.sample(model, mesh, num_points=n, steps=steps, sga=sga, seed=seed + i).points
+        pts = api.sample(model, mesh, num_points=n, steps=steps, sga=sga, seed=seed + i, sampler=sampler).points
         out[kind, i] = pts if kind == "plain" else pts * flip
     return out
 
@@ -173,6 +173,8 @@ def main() -> int:
     ap.add_argument("--procedural-seed", type=int, default=2001)
     ap.add_argument("--points", type=int, nargs="+", default=[512])
     ap.add_argument("--steps", type=int, nargs="+", default=[100])
+    ap.add_argument("--samplers", nargs="+", default=[None], choices=("ddpm", "ddim", "dpmpp2m"),
+                    help="samplers to compare (ddpm, ddim, dpmpp2m; default: the checkpoint's own)")
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.01, 0.015, 0.02, 0.03, 0.04])
     ap.add_argument("--min-cluster", type=float, nargs="+", default=[1, 2, 4, 8, 16, 32],
                     help="joints: smallest cluster, as a count at N = 512 (scaled by N / 512)")
@@ -200,7 +202,7 @@ def main() -> int:
     head = ("IoU", "P") if a.task == "joints" else ("F@.01", "F@.02")
     sga = "inward" if a.task == "joints" else "surface"
     sharp_done = False
-    for n, steps in itertools.product(a.points, a.steps):
+    for n, steps, sampler in itertools.product(a.points, a.steps, a.samplers):
         if a.task == "joints":
             specs = [ensemble_spec(p) for p in a.passes]
             grid = [(t, max(1, int(round(m * n / 512))), k, c) for t in a.thresholds for m in a.min_cluster
@@ -214,11 +216,11 @@ def main() -> int:
             rows = []
             for shape in shapes:
                 if a.task == "joints" and a.passes != ["1"]:
-                    runs = sample_passes(model, shape, n, steps, sga, a.seed, specs)
+                    runs = sample_passes(model, shape, n, steps, sga, a.seed, specs, sampler)
                     rows.append([ensemble_scores(runs, shape, g[:4], ensemble_spec(g[4]), a.vote_radius) for g in grid])
                     continue
                 res = api.sample(model, Mesh(shape.vertices, shape.faces), num_points=n, steps=steps, sga=sga,
-                                 seed=a.seed)
+                                 seed=a.seed, sampler=sampler)
                 rows.append([score(res.points, shape, g) for g in grid])
             results[name] = rows
         per = (time.time() - t0) / max(1, sum(len(s) for s in groups.values()))
@@ -232,7 +234,8 @@ def main() -> int:
                                    s.targets, (0.01, 0.02)) for s in shapes]
                 print(f"\nsharp baseline on {name}: F@.01 {np.mean([m['F@0.01'] for m in ms]):.3f}, "
                       f"F@.02 {np.mean([m['F@0.02'] for m in ms]):.3f}")
-        print(f"\n## N = {n}, {steps} steps ({per:.1f} s a shape to sample)")
+        how = "" if sampler is None else f", sampler {sampler}"
+        print(f"\n## N = {n}, {steps} steps{how} ({per:.1f} s a shape to sample)")
         results = {name: rows for name, rows in results.items() if rows}
         keys = list(next(iter(results.values()))[0][0].keys())
         print("| setting | " + " | ".join(f"{g}: {k}" for g in results for k in keys) + " |")
