@@ -45,6 +45,8 @@ def test_overrides():
     ("model.output=x0", "model.output must be one of eps, ref-precond"),
     ("model.output=ref-offset", "model.output=ref-offset was removed"),
     ("train.loss_weighting=precond", "needs model.output=ref-precond"),
+    ("data.densify=64", "data.densify applies to data.source meshes only"),
+    ("data.densify=4", "data.densify must be 0"),
 ])
 def test_validation_messages(override, message):
     with pytest.raises(PdtError, match=message):

@@ -108,6 +108,10 @@ class DataConfig:
     # lowpoly-v1, or a JSON file; pdt.data.splits): data.split names its part, unlisted shapes are left out
     split_file: str = ""
     max_vertices: int = 8192  # meshes: drop meshes with more unique vertices (the paper's filter)
+    # meshes: train on a dense remake of each artist mesh (winding number + marching cubes at this grid
+    # resolution, as `pdt evaluate remesh` makes its inputs) with the artist's vertices as targets, so
+    # that training sees the rounded corners users' dense inputs have; 0: the artist surface (the paper)
+    densify: int = 0
     num_points: int = 512  # N reference points per shape
     # surface: reference points on the surface (the paper); medial: each moved to the middle of the
     # body along its normal (pdt.geometry.medial; not in the paper), so that F(ref) is a short move
@@ -136,6 +140,8 @@ class DataConfig:
         _check(not with_path or bool(self.path), f"data.source {self.source} needs data.path")
         _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
+        _check(self.densify == 0 or self.densify >= 8, "data.densify must be 0 (off) or a grid resolution >= 8")
+        _check(not self.densify or "meshes" in parts, "data.densify applies to data.source meshes only")
         _check(self.num_shapes >= 1, "data.num_shapes must be >= 1")
         _check(math.isfinite(self.stretch) and self.stretch >= 0, "data.stretch must be a finite number >= 0")
         _check(self.num_critters >= 1, "data.num_critters must be >= 1")

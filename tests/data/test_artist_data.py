@@ -212,3 +212,28 @@ def test_preprocess_parallel_matches_serial(tmp_path):
     assert rej_s == rej_p and "empty" in rej_s[str(data / "empty.off")]
     for a, b in zip(serial, parallel):
         np.testing.assert_array_equal(a.targets, b.targets)
+
+
+def test_preprocess_densify_keeps_artist_targets_on_a_dense_surface(tmp_path):
+    """data.densify: the surface is a dense remake (no artist vertex among its vertices, many more
+    faces), normalised on its own; the targets are still the artist's 8 corners in that frame; the
+    option builds its own cache, and the plain cache's key is unchanged by the option's existence."""
+    data = tmp_path / "data"
+    data.mkdir()
+    trimesh.creation.box(extents=(2.0, 1.0, 0.5)).export(data / "slab.ply")
+    paths = find_meshes(data)
+    plain, _ = preprocess(paths, tmp_path / "c", workers=0, root=data, progress=False)
+    dense, rejected = preprocess(paths, tmp_path / "c", workers=0, root=data, progress=False, densify=24)
+    assert not rejected and len(plain) == len(dense) == 1
+    assert len(list((tmp_path / "c").glob("*.npz"))) == 2  # two caches, one per option
+    p, d = plain[0], dense[0]
+    assert len(d.faces) > 20 * len(p.faces) and len(d.targets) == 8
+    # no artist corner survives as a vertex of the dense surface, which lies within a cell of the box
+    gap = np.min(np.linalg.norm(d.vertices[None] - d.targets[:, None], axis=2), axis=1)
+    assert gap.min() > 1e-4 and gap.max() < 2.5 / 24
+    # the frame is the dense surface's own unit box (as pdt.sample normalises its input), and the
+    # artist's corners, mapped by the same normalisation, span that box to within a cell
+    ext = d.vertices.max(axis=0) - d.vertices.min(axis=0)
+    assert abs(ext.max() - 1.0) < 1e-9
+    np.testing.assert_allclose(d.vertices.min(axis=0) + d.vertices.max(axis=0), 0.0, atol=1e-9)
+    assert abs(np.ptp(d.targets, axis=0).max() - 1.0) < 1.0 / 24

@@ -237,7 +237,16 @@ def _process_one(path: str, name: str, options: dict) -> tuple[str, Shape | None
         points = norm.apply(unique)
         shape = Shape(points, faces, points.copy(), name)
         reason = check_quality(shape, **{k: options[k] for k in _QUALITY_KEYS})
-        return name, (None if reason else shape), reason
+        if reason or not options.get("densify"):
+            return name, (None if reason else shape), reason
+        # the surface a user would bring (winding number + marching cubes, as `pdt evaluate remesh`
+        # makes its inputs), normalised on its own as `pdt.sample` normalises it; the targets stay
+        # the artist's vertices, in the same frame
+        from pdt.geometry.densify import densify_closed_or_shell
+
+        dense_v, dense_f = densify_closed_or_shell(unique, faces, options["densify"])
+        norm = fit_unit_box(dense_v)
+        return name, Shape(norm.apply(dense_v), dense_f, norm.apply(unique), name), None
     except PdtError as exc:
         return name, None, str(exc)
     except Exception as exc:  # a bug, but one bad file must not end a long run
@@ -258,6 +267,7 @@ def preprocess(
     tol_rel: float = 1e-5,
     root: str | os.PathLike | None = None,
     progress: bool = True,
+    densify: int = 0,
 ) -> tuple[list[Shape], dict[str, str]]:
     """Load, weld and filter artist meshes in parallel; cache the accepted shapes.
 
@@ -269,6 +279,9 @@ def preprocess(
     artist-<key>.rejected.json; key = sha256 of the options, this module's version and, per
     file, its name, resolved path, size and mtime, so a changed set of files or options builds
     a new cache rather than reusing a stale one. When nothing is accepted, nothing is cached.
+    densify: 0 keeps each artist mesh as its surface; R > 0 replaces the surface by a dense remake
+    at grid resolution R (`pdt.geometry.densify.densify_closed_or_shell`, the inputs of
+    `pdt evaluate remesh`), normalised on its own, with the artist's vertices as the targets.
     """
     from pdt.data.dataset import cached_shapes  # here, so that worker processes need no torch
 
@@ -277,6 +290,8 @@ def preprocess(
         "max_degenerate_fraction": float(max_degenerate_fraction), "min_vertices": int(min_vertices),
         "tol_rel": float(tol_rel),
     }
+    if densify:  # only then, so that the keys of caches built before the option stay valid
+        options["densify"] = int(densify)
     items, rejected, seen = [], {}, set()
     for p in paths:
         name = shape_name(p, root)

@@ -87,7 +87,7 @@ def _meshes(d, progress: bool) -> list:
     cache = Path(d.cache) if d.cache else Path(tempfile.gettempdir()) / "pdt-cache"
     cache.mkdir(parents=True, exist_ok=True)
     shapes, _ = preprocess(part, cache, workers=max(1, d.workers), max_vertices=d.max_vertices,
-                           root=root if root.is_dir() else None, progress=progress)
+                           root=root if root.is_dir() else None, progress=progress, densify=d.densify)
     if not shapes:
         raise PdtError(f"data.path {root}: none of the {len(part)} {d.split} meshes passed loading and filtering")
     return shapes

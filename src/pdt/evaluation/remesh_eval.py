@@ -30,7 +30,7 @@ from tqdm import tqdm
 from pdt.errors import PdtError
 from pdt.evaluation.report import write_report
 from pdt.evaluation.metrics import CONVENTIONS, chamfer, keypoint_recovery, mmd_cov_1nna
-from pdt.geometry.densify import densify
+from pdt.geometry.densify import densify_closed_or_shell
 from pdt.geometry.io import Mesh
 from pdt.geometry.sampling import sample_surface
 from pdt.remesh.baselines import (cvt_remesh, isotropic_remesh, oracle_keypoints, qem_remesh, refsnap_keypoints,
@@ -83,10 +83,7 @@ def evaluate_shape(artist: Mesh, methods: list[str], model, o: EvalOptions) -> d
 def densify_artist(artist: Mesh, resolution: int) -> Mesh:
     """The evaluation's input: the artist mesh re-meshed densely (winding number + marching cubes at
     `resolution`), so that no method can read the artist's vertices off it."""
-    try:
-        return Mesh(*densify(artist.vertices, artist.faces, resolution=resolution))
-    except PdtError:  # an open sheet has no inside: thicken it into a thin slab (densify's `shell`)
-        return Mesh(*densify(artist.vertices, artist.faces, resolution=resolution, shell=1.0))
+    return Mesh(*densify_closed_or_shell(artist.vertices, artist.faces, resolution))
 
 
 def evaluate_shape_outputs(artist: Mesh, methods: list[str], model, o: EvalOptions):

@@ -143,3 +143,13 @@ def _clean(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     remap = np.full(len(v), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return np.ascontiguousarray(v[used]), remap[f]
+
+
+def densify_closed_or_shell(vertices: np.ndarray, faces: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    """`densify` by winding number at `resolution`; an open sheet, which has no inside and so
+    yields nothing, is thickened into a slab of one cell (`shell=1`) instead. This is how
+    `pdt evaluate remesh` makes its inputs, and how `data.densify` makes the training inputs."""
+    try:
+        return densify(vertices, faces, resolution=resolution)
+    except PdtError:
+        return densify(vertices, faces, resolution=resolution, shell=1.0)
