@@ -35,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import print_header  # noqa: E402
 
 from pdt import api  # noqa: E402
+from pdt.diffusion.samplers import SAMPLERS  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 
@@ -173,8 +174,8 @@ def main() -> int:
     ap.add_argument("--procedural-seed", type=int, default=2001)
     ap.add_argument("--points", type=int, nargs="+", default=[512])
     ap.add_argument("--steps", type=int, nargs="+", default=[100])
-    ap.add_argument("--samplers", nargs="+", default=[None], choices=("ddpm", "ddim", "dpmpp2m"),
-                    help="samplers to compare (ddpm, ddim, dpmpp2m; default: the checkpoint's own)")
+    ap.add_argument("--samplers", nargs="+", default=[None], choices=SAMPLERS,
+                    help="samplers to compare (default: the checkpoint's own)")
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.01, 0.015, 0.02, 0.03, 0.04])
     ap.add_argument("--min-cluster", type=float, nargs="+", default=[1, 2, 4, 8, 16, 32],
                     help="joints: smallest cluster, as a count at N = 512 (scaled by N / 512)")

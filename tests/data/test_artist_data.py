@@ -217,7 +217,7 @@ def test_preprocess_parallel_matches_serial(tmp_path):
 def test_preprocess_densify_keeps_artist_targets_on_a_dense_surface(tmp_path):
     """data.densify: the surface is a dense remake (no artist vertex among its vertices, many more
     faces), normalised on its own; the targets are still the artist's 8 corners in that frame; the
-    option builds its own cache, and the plain cache's key is unchanged by the option's existence."""
+    option builds a cache of its own beside the plain one."""
     data = tmp_path / "data"
     data.mkdir()
     trimesh.creation.box(extents=(2.0, 1.0, 0.5)).export(data / "slab.ply")
