@@ -9,6 +9,7 @@ from pdt.evaluation.joint_metrics import (
     CONVENTIONS,
     bone_metrics,
     bone_samples,
+    hit_flags,
     joint_metrics,
     point_segment_distance,
 )
@@ -168,3 +169,12 @@ def test_bone_metrics_without_bones_are_inf():
 
 def test_conventions_name_the_choices():
     assert "average" in CONVENTIONS and "Hungarian" in CONVENTIONS and "0.0025" in CONVENTIONS
+
+
+def test_hit_flags_are_the_hits_joint_metrics_counts():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pred, truth = rng.uniform(-0.5, 0.5, (rng.integers(1, 15), 3)), rng.uniform(-0.5, 0.5, (rng.integers(1, 15), 3))
+        flags = hit_flags(pred, truth, 0.2)
+        assert flags.shape == (len(pred),)
+        assert int(flags.sum()) == joint_metrics(pred, truth, 0.2)["hits"]

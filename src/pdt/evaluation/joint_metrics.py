@@ -89,11 +89,7 @@ def joint_metrics(
         g, _ = merge_close_joints(g, merge_tol)
     n_p, n_g = len(p), len(g)
     to_truth, to_pred = _directed_mean(p, g), _directed_mean(g, p)
-    hits = 0
-    if n_p and n_g:
-        cost = np.linalg.norm(p[:, None, :] - g[None, :, :], axis=-1)  # (P, G)
-        rows, cols = linear_sum_assignment(cost)
-        hits = int(np.count_nonzero(cost[rows, cols] <= tolerance))
+    hits = int(np.count_nonzero(_hungarian_hits(p, g, tolerance)))
     union = n_p + n_g - hits
     return {
         "CD-J2J": (to_truth + to_pred) / 2,
@@ -106,6 +102,25 @@ def joint_metrics(
         "num_pred": n_p,
         "num_truth": n_g,
     }
+
+
+def _hungarian_hits(p: np.ndarray, g: np.ndarray, tolerance: float) -> np.ndarray:
+    """(P,) bool: predicted joint i is a hit (its Hungarian partner lies within `tolerance`)."""
+    flags = np.zeros(len(p), dtype=bool)
+    if len(p) and len(g):
+        cost = np.linalg.norm(p[:, None, :] - g[None, :, :], axis=-1)  # (P, G)
+        rows, cols = linear_sum_assignment(cost)
+        flags[rows[cost[rows, cols] <= tolerance]] = True
+    return flags
+
+
+def hit_flags(pred: np.ndarray, truth: np.ndarray, tolerance: float = 0.1, merge_tol: float = 0.0025) -> np.ndarray:
+    """(P,) bool: which predicted joints `joint_metrics` counts as hits (same merge and matching)."""
+    p = _points(pred, "predicted joints")
+    g = _points(truth, "ground-truth joints")
+    if merge_tol > 0 and len(g):
+        g, _ = merge_close_joints(g, merge_tol)
+    return _hungarian_hits(p, g, tolerance)
 
 
 def point_segment_distance(points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> np.ndarray:
