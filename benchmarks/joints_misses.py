@@ -34,13 +34,12 @@ from pdt.rigging.rig import merge_close_joints  # noqa: E402
 def exact_f(model, shape, a) -> np.ndarray:
     """The joints a perfect network would give: reference points as the model draws them, moved to
     their nearest true joint, clustered with the same setting."""
-    from pdt.geometry.medial import medial_points
+    from pdt.geometry.references import place_references
     from pdt.geometry.sampling import sample_surface
     from pdt.matching import match
 
     ref, normals, _ = sample_surface(shape.vertices, shape.faces, a.points, np.random.default_rng(a.seed))
-    if model.config.data.reference == "medial":
-        ref = medial_points(shape.vertices, shape.faces, ref, normals)[0]
+    ref = place_references(model.config.data.reference, shape.vertices, shape.faces, ref, normals)
     return cluster(match(ref, shape.targets)[0], a.threshold, a.min_cluster).centroids
 
 

@@ -115,7 +115,9 @@ class DataConfig:
     num_points: int = 512  # N reference points per shape
     # surface: reference points on the surface (the paper); medial: each moved to the middle of the
     # body along its normal (pdt.geometry.medial; not in the paper), so that F(ref) is a short move
-    # for targets inside the body (joints). Used alike in training and sampling.
+    # for targets inside the body (joints); snapped: each moved onto the nearest sharp feature within the
+    # remeshing feature-snap radius (pdt.geometry.references; not in the paper), so that F(ref) is zero
+    # at the corners that are artist vertices. Used alike in training and sampling.
     reference: str = "surface"
     seed: int = 0
     rotate_up: bool = False  # augment: random rotation about the up (y) axis
@@ -147,7 +149,7 @@ class DataConfig:
         _check(self.num_critters >= 1, "data.num_critters must be >= 1")
         _check(self.path_repeat >= 1, "data.path_repeat must be >= 1")
         _check(self.num_points >= 1, "data.num_points must be >= 1")
-        _check(self.reference in ("surface", "medial"), "data.reference must be surface or medial")
+        _check(self.reference in ("surface", "medial", "snapped"), "data.reference must be surface, medial or snapped")
         _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")
         _check(self.workers >= 0, "data.workers must be >= 0")
 

@@ -28,7 +28,7 @@ from pdt.geometry.io import Mesh, load_mesh
 from pdt.geometry.normalize import Normalization, fit_unit_box
 from pdt.geometry.normals import estimate_normals
 from pdt.geometry.proximity import SurfaceQuery
-from pdt.geometry.medial import medial_points
+from pdt.geometry.references import place_references
 from pdt.geometry.sampling import sample_surface
 from pdt.limits import MAX_POINTS, MAX_SEED
 from pdt.models.denoiser import Denoiser
@@ -140,9 +140,9 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     verts = norm.apply(mesh.vertices)
     notes: list[str] = []
     if mesh.faces is None or len(mesh.faces) == 0:
-        if model.config.data.reference == "medial":
-            raise PdtError("this model takes reference points inside the body (data.reference=medial): it needs "
-                           "a mesh with faces, not a point cloud")
+        if model.config.data.reference != "surface":
+            raise PdtError(f"this model places its reference points on the mesh (data.reference="
+                           f"{model.config.data.reference}): it needs a mesh with faces, not a point cloud")
         pick = rng.choice(len(verts), size=n, replace=len(verts) < n)
         ref, normals = verts[pick], estimate_normals(verts)[pick]
         if sga != "none":
@@ -152,8 +152,7 @@ def sample(model: PDTModel, shape: Mesh | str | Path | np.ndarray, *, num_points
     else:
         ref, normals, _ = sample_surface(verts, mesh.faces, n, rng)
         surface = SurfaceQuery(verts, mesh.faces) if sga != "none" else None
-        if model.config.data.reference == "medial":
-            ref = medial_points(verts, mesh.faces, ref, normals)[0]  # the same inside test as in training
+        ref = place_references(model.config.data.reference, verts, mesh.faces, ref, normals)  # as in training
     s = model.config.diffusion.scale
     guidance = None
     if sga != "none":

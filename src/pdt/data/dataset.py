@@ -24,7 +24,7 @@ import torch
 from pdt.data.shape import Shape
 from pdt.errors import PdtError
 from pdt.geometry.io import atomic_write
-from pdt.geometry.medial import medial_points
+from pdt.geometry.references import REFERENCES, place_references
 from pdt.geometry.normalize import fit_unit_box
 from pdt.geometry.sampling import sample_surface
 from pdt.matching import match
@@ -35,8 +35,9 @@ class ShapeDataset(torch.utils.data.Dataset):
     "ref" (N, 3) reference points on its surface, "x0" (N, 3) = F(ref), the nearest target
     of each reference point, "normals" (N, 3) unit face normals at the reference points.
 
-    reference: "surface" (the paper) or "medial" (each reference point moved to the middle of the
-    body along its normal, `pdt.geometry.medial`); the normals stay the surface's.
+    reference: "surface" (the paper), "medial" (each reference point moved to the middle of the
+    body along its normal) or "snapped" (each moved onto the nearest sharp feature;
+    `pdt.geometry.references`); the normals stay the surface's.
     rotate_up: augment by a random rotation about the up axis (y).
     scale_range: augment by a uniform random scale in (lo, hi).
     stretch: augment by an independent random scale per axis, log-uniform in [1/(1+stretch), 1+stretch]
@@ -79,8 +80,8 @@ class ShapeDataset(torch.utils.data.Dataset):
         self.stretch = float(stretch)
         self.mirror = bool(mirror)
         self.length = len(shapes) if length is None else int(length)
-        if reference not in ("surface", "medial"):
-            raise PdtError(f"dataset: reference must be surface or medial, got {reference!r}")
+        if reference not in REFERENCES:
+            raise PdtError(f"dataset: reference must be one of {', '.join(REFERENCES)}, got {reference!r}")
         self.reference = reference
         self._draws = 0
 
@@ -98,8 +99,7 @@ class ShapeDataset(torch.utils.data.Dataset):
         shape = self.shapes[shape_index]
         vertices, targets, faces = self._augment(shape, rng)
         ref, normals, _ = sample_surface(vertices, faces, self.num_points, rng)
-        if self.reference == "medial":
-            ref = medial_points(vertices, faces, ref, normals)[0]
+        ref = place_references(self.reference, vertices, faces, ref, normals)
         x0, _ = match(ref, targets)
         return {
             "ref": torch.from_numpy(ref.astype(np.float32)),

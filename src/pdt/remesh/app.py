@@ -29,7 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
-from pdt.remesh.features import feature_rank, snap_to_features
+from pdt.remesh.features import FEATURE_SNAP, feature_rank, snap_to_features
 from pdt.geometry.io import Mesh
 from pdt.geometry.qem import constrained_qem
 from pdt.geometry.weld import weld
@@ -48,7 +48,6 @@ class RemeshResult:
     intersections: int = 0  # crossing face pairs the output has beyond the input's own
 
 
-FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
 MAX_ERROR = 0.01  # default two-sided Hausdorff bound of the output, as a fraction of the input's bbox diagonal
 BOUND_MARGIN = 0.85  # the error is estimated on samples, which can miss the worst point by a little: aim below
 CORNER_SHARE = 0.05  # below this share of keypoints at corners, an input counts as smooth (all are kept)

@@ -31,6 +31,8 @@ from scipy.spatial import cKDTree
 
 from pdt.errors import PdtError
 
+FEATURE_SNAP = 0.08  # radius (unit box) of the feature snapping of predicted keypoints; see the README
+
 
 def face_planes(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(centroids (F, 3), unit normals (F, 3), areas (F,)) of the non-degenerate faces."""
