@@ -1,6 +1,7 @@
 """Seed spread of `pdt evaluate remesh` reports: per seed, the mean of each method's metrics over
 the shapes (from the per-shape CSVs beside the reports), then across seeds the mean and the range
-(max - min), and the paired per-seed differences of one method against others.
+(max - min), the paired per-seed differences of one method against others, and per shape within
+each run the mean, spread and sign counts of those differences (one CSV is enough for that part).
 
     python benchmarks/seed_spread.py benchmarks/results/remesh_test_lowpoly-v1.csv \
         benchmarks/results/remesh_test_lowpoly-v1_seed1.csv benchmarks/results/remesh_test_lowpoly-v1_seed2.csv \
@@ -78,7 +79,27 @@ def main() -> int:
         for path, r in zip(a.csv, runs):
             d = [r[a.method][m] - r[other][m] for m in METRICS[:2]]
             print(f"| {other} | {path.rsplit('/', 1)[-1]} | " + " | ".join(f"{x:+.4f}" for x in d) + " |")
+    print(f"\nPer shape, {a.method} minus each other method within each run: mean, standard deviation, "
+          "and the shapes where it is higher / lower:\n")
+    print("| against | seed run | " + " | ".join(f"{m}: mean | sd | higher / lower" for m in METRICS[:2]) + " |")
+    print("|---|---|" + "---|---|---|" * 2)
+    for other in a.against:
+        for path, rows in zip(a.csv, tables):
+            cells = []
+            for m in METRICS[:2]:
+                d = per_shape_differences(rows, a.method, other, m, common)
+                mean = sum(d) / len(d)
+                sd = (sum((x - mean) ** 2 for x in d) / len(d)) ** 0.5
+                cells += [f"{mean:+.4f}", f"{sd:.4f}", f"{sum(x > 0 for x in d)} / {sum(x < 0 for x in d)}"]
+            print(f"| {other} | {path.rsplit('/', 1)[-1]} | " + " | ".join(cells) + " |")
     return 0
+
+
+def per_shape_differences(rows: list[dict[str, str]], method: str, other: str, metric: str,
+                          keep: set[str]) -> list[float]:
+    """metric(method) - metric(other) for each shape in `keep` that both methods have a row for."""
+    by = {(row["method"], row["shape"]): float(row[metric]) for row in rows if row["shape"] in keep}
+    return [by[method, s] - by[other, s] for s in sorted(keep) if (method, s) in by and (other, s) in by]
 
 
 if __name__ == "__main__":
