@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pdt.errors import PdtError
+from pdt.geometry.references import REFERENCES
 
 
 OUTPUTS = ("eps", "ref-precond")
@@ -149,7 +150,7 @@ class DataConfig:
         _check(self.num_critters >= 1, "data.num_critters must be >= 1")
         _check(self.path_repeat >= 1, "data.path_repeat must be >= 1")
         _check(self.num_points >= 1, "data.num_points must be >= 1")
-        _check(self.reference in ("surface", "medial", "snapped"), "data.reference must be surface, medial or snapped")
+        _check(self.reference in REFERENCES, "data.reference must be " + ", ".join(REFERENCES[:-1]) + " or " + REFERENCES[-1])
         _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")
         _check(self.workers >= 0, "data.workers must be >= 0")
 

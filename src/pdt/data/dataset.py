@@ -24,8 +24,8 @@ import torch
 from pdt.data.shape import Shape
 from pdt.errors import PdtError
 from pdt.geometry.io import atomic_write
-from pdt.geometry.references import REFERENCES, place_references
 from pdt.geometry.normalize import fit_unit_box
+from pdt.geometry.references import REFERENCES, place_references
 from pdt.geometry.sampling import sample_surface
 from pdt.matching import match
 

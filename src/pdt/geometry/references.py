@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pdt.errors import PdtError
+
 REFERENCES = ("surface", "medial", "snapped")
 
 
@@ -31,4 +33,4 @@ def place_references(kind: str, vertices: np.ndarray, faces: np.ndarray, samples
         from pdt.remesh.features import FEATURE_SNAP, snap_to_features
 
         return snap_to_features(samples, vertices, faces, FEATURE_SNAP)
-    raise ValueError(f"unknown reference placement {kind!r}; use one of {', '.join(REFERENCES)}")
+    raise PdtError(f"unknown reference placement {kind!r}; use one of {', '.join(REFERENCES)}")
