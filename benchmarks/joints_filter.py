@@ -175,32 +175,6 @@ def clumps(points, refs, shape, threshold, min_cluster):
     return cl.centroids, cluster_features(points, refs, cl.labels, shape.vertices, shape.faces)
 
 
-def train_table(runs, shapes, threshold, min_cluster):
-    """Per real training character (worst precision first): the unmatched predicted joints, split into
-    those more than 0.1 from every true joint ('far') and those within 0.1 of one that the Hungarian
-    pairing gave to another joint ('near'), and the mesh's connected parts."""
-    import trimesh
-
-    from pdt.rigging.rig import merge_close_joints
-
-    rows = []
-    for (points, refs), s in zip(runs, shapes):
-        centres = cluster(points, threshold, int(min_cluster)).centroids
-        m, hit = joint_metrics(centres, s.targets, 0.1), hit_flags(centres, s.targets, 0.1)
-        truth, _ = merge_close_joints(s.targets, 0.0025)
-        far = cKDTree(truth).query(centres)[0] > 0.1 if len(centres) else np.zeros(0, dtype=bool)
-        parts = len(trimesh.Trimesh(s.vertices, s.faces, process=False).split(only_watertight=False))
-        rows.append((m["precision"], m["recall"], m["num_pred"], m["num_truth"], int((~hit & far).sum()),
-                     int((~hit & ~far).sum()), parts, s.name))
-    print(f"\n## real training characters at threshold {threshold}, min cluster {int(min_cluster)}")
-    print("| character | P | R | #joints | #true | unmatched, far | unmatched, near | parts |")
-    print("|---|---|---|---|---|---|---|---|")
-    for p, r, n_p, n_t, far, near, parts, name in sorted(rows):
-        print(f"| {name} | {p:.2f} | {r:.2f} | {n_p} | {n_t} | {far} | {near} | {parts} |")
-    far_all, near_all = sum(r[4] for r in rows), sum(r[5] for r in rows)
-    print(f"unmatched joints: {far_all} far, {near_all} near, of {sum(r[2] for r in rows)} predicted")
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("checkpoint")
@@ -221,8 +195,6 @@ def main() -> int:
     ap.add_argument("--l2", type=float, default=1.0)
     ap.add_argument("--real-weight", type=float, default=1.0,
                     help="weight of a real training character's clumps in the fit (procedural ones weigh 1)")
-    ap.add_argument("--train-table", type=float, nargs=2, metavar=("THRESHOLD", "MIN_CLUSTER"), default=None,
-                    help="also print, per real TRAINING character at this setting, where the unmatched joints lie")
     ap.add_argument("--cache", default=None, help="folder for the sampled points (made if missing)")
     a = ap.parse_args()
     print_header(f"joint-clump filter: fit on training characters, chosen on validation: {a.checkpoint}")
@@ -236,8 +208,6 @@ def main() -> int:
                 for i, s in enumerate(tqdm(shapes, desc=g, dynamic_ncols=True))] for g, shapes in groups.items()}
     print(f"sampled {sum(len(v) for v in runs.values())} shapes in {time.time() - t0:.0f} s "
           f"(N = {a.points}, {a.steps} steps, seed {a.seed})")
-    if a.train_table:
-        train_table(runs["train real"], groups["train real"], *a.train_table)
     best, best_value = None, -1.0
     for thr in a.thresholds:
         for minc in a.min_cluster:

@@ -64,8 +64,9 @@ def main() -> int:
     tol = a.tolerance
     totals = dict(true=0, missed=0, missed_near=0, pred=0, unmatched=0, unmatched_near=0)
     scores, oracle = [], []
-    print("| character | true | predicted | hits | missed near a predicted joint | unmatched near a true joint |")
-    print("|---|---|---|---|---|---|")
+    print("| character | true | predicted | hits | precision | recall | missed near a predicted joint | "
+          "unmatched near a true joint |")
+    print("|---|---|---|---|---|---|---|---|")
     chars = rigged_characters(a.data, split=a.split, split_file=a.split_file)
     for shape, name in chars[:a.limit or len(chars)]:
         res = api.sample(model, Mesh(shape.vertices, shape.faces), num_points=a.points, steps=a.steps,
@@ -79,8 +80,8 @@ def main() -> int:
         unmatched = np.setdiff1d(np.arange(len(c)), r[hit])
         near_m = int((d.min(axis=0)[missed] <= tol).sum()) if len(c) else 0
         near_u = int((d.min(axis=1)[unmatched] <= tol).sum())
-        print(f"| {shape.name} | {len(g)} | {len(c)} | {int(hit.sum())} | "
-              f"{near_m} of {len(missed)} | {near_u} of {len(unmatched)} |")
+        print(f"| {shape.name} | {len(g)} | {len(c)} | {int(hit.sum())} | {hit.sum() / max(len(c), 1):.2f} | "
+              f"{hit.sum() / len(g):.2f} | {near_m} of {len(missed)} | {near_u} of {len(unmatched)} |")
         scores.append(joint_metrics(c, shape.targets, tol))
         if a.oracle:
             oracle.append(joint_metrics(exact_f(model, shape, a), shape.targets, tol))
