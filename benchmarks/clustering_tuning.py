@@ -140,6 +140,16 @@ def ensemble_scores(runs, shape, setting, spec, vote_radius):
     return joints_scores(None, shape, setting, centres=voted_centres(centres, vote_radius, votes))
 
 
+def ensemble_model(first, others):
+    """A PDTModel whose denoiser averages the heads of `first` and `others` (pdt.models.ensemble)."""
+    from pdt.models.ensemble import Ensemble, check_members
+    from pdt.pipeline import PDTModel
+
+    check_members([first.config] + [m.config for m in others])
+    net = Ensemble([first.denoiser] + [m.denoiser for m in others]).eval()
+    return PDTModel(first.config, net, first.diffusion, first.step, first.device)
+
+
 def joints_scores(pts, shape, setting, centres=None):
     from pdt.evaluation.joint_metrics import joint_metrics
 
@@ -192,12 +202,18 @@ def main() -> int:
                          "joint kept where V passes agree (--vote-radius); '1' a single pass")
     ap.add_argument("--vote-radius", type=float, default=0.04,
                     help="joints, voted ensembles: passes' joints within this distance are one joint")
+    ap.add_argument("--ensemble", nargs="+", default=[], metavar="CKPT",
+                    help="more checkpoints whose denoisers are averaged with the first one's at every step "
+                         "(pdt.models.ensemble)")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     where = "validation shapes" if a.task == "lines" or a.real_split == "val" else "real TRAINING characters (a fit check)"
     print_header(f"{a.task} inference tuning on {where}: {a.checkpoint}")
     model = api.load(a.checkpoint)
     print(f"checkpoint step {model.step}, trained N = {model.config.data.num_points}")
+    if a.ensemble:
+        model = ensemble_model(model, [api.load(p) for p in a.ensemble])
+        print(f"averaged with {len(a.ensemble)} more: " + ", ".join(a.ensemble))
     groups = joints_shapes(a) if a.task == "joints" else lines_shapes(a)
     score = joints_scores if a.task == "joints" else lines_scores
     head = ("IoU", "P") if a.task == "joints" else ("F@.01", "F@.02")
