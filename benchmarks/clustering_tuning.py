@@ -205,7 +205,9 @@ def main() -> int:
     ap.add_argument("--ensemble", nargs="+", default=[], metavar="CKPT",
                     help="more checkpoints whose denoisers are averaged with the first one's at every step "
                          "(pdt.models.ensemble)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, nargs="+", default=[0],
+                    help="sampling seeds; with several, every character is sampled once per seed and the "
+                         "table's means run over characters and seeds together (the rule's seed spread)")
     a = ap.parse_args()
     where = "validation shapes" if a.task == "lines" or a.real_split == "val" else "real TRAINING characters (a fit check)"
     print_header(f"{a.task} inference tuning on {where}: {a.checkpoint}")
@@ -231,23 +233,23 @@ def main() -> int:
         t0, results = time.time(), {}
         for name, shapes in groups.items():
             rows = []
-            for shape in shapes:
+            for shape, seed in itertools.product(shapes, a.seed):
                 if a.task == "joints" and a.passes != ["1"]:
-                    runs = sample_passes(model, shape, n, steps, sga, a.seed, specs, sampler)
+                    runs = sample_passes(model, shape, n, steps, sga, seed, specs, sampler)
                     rows.append([ensemble_scores(runs, shape, g[:4], ensemble_spec(g[4]), a.vote_radius) for g in grid])
                     continue
                 res = api.sample(model, Mesh(shape.vertices, shape.faces), num_points=n, steps=steps, sga=sga,
-                                 seed=a.seed, sampler=sampler)
+                                 seed=seed, sampler=sampler)
                 rows.append([score(res.points, shape, g) for g in grid])
             results[name] = rows
-        per = (time.time() - t0) / max(1, sum(len(s) for s in groups.values()))
+        per = (time.time() - t0) / max(1, len(a.seed) * sum(len(s) for s in groups.values()))
         if a.task == "lines" and not sharp_done:  # the classical baseline on the same shapes, once
             from pdt.evaluation.line_metrics import line_metrics
             from pdt.lines.baselines import sharp_edge_lines
 
             sharp_done = True
             for name, shapes in groups.items():
-                ms = [line_metrics(sharp_edge_lines(s.vertices, s.faces, angle_deg=30.0, samples=2048, rng=a.seed),
+                ms = [line_metrics(sharp_edge_lines(s.vertices, s.faces, angle_deg=30.0, samples=2048, rng=a.seed[0]),
                                    s.targets, (0.01, 0.02)) for s in shapes]
                 print(f"\nsharp baseline on {name}: F@.01 {np.mean([m['F@0.01'] for m in ms]):.3f}, "
                       f"F@.02 {np.mean([m['F@0.02'] for m in ms]):.3f}")
