@@ -34,7 +34,7 @@ from pdt import api  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
 
 CHECKPOINTS = Path(api.__file__).parent / "shipped"
-SHIPPED = {"remesh": "remesh-tiny.safetensors", "joints": "joints-tiny.safetensors", "lines": "lines-tiny.safetensors"}
+SHIPPED = {"remesh": "remesh-tiny.safetensors", "joints": "joints-w192.safetensors", "lines": "lines-tiny.safetensors"}
 WITHIN = 0.02
 
 

@@ -11,7 +11,7 @@ characters and --procedural procedural ones of seed --procedural-seed, by the ru
 docs/rigging.md: the best mean of real-val and procedural-val IoU among settings whose real-val
 precision is at least 0.75. Cut-off 0 is the plain clustering (no filter).
 
-    python benchmarks/joints_filter.py src/pdt/shipped/joints-tiny.safetensors --data ../shared/data/rigs \
+    python benchmarks/joints_filter.py src/pdt/shipped/joints-w192.safetensors --data ../shared/data/rigs \
         --cache runs/joints-filter
 
 The filter is a logistic regression on a few numbers per clump that the sampling pass already

@@ -9,7 +9,7 @@ joints one to one as `pdt evaluate joints` does (Hungarian, a hit within 0.1), a
 - with --oracle, what a perfect network would score: fresh reference points of the model's kind
   (surface or medial) moved exactly by F (to their nearest true joint), clustered the same way.
 
-    python benchmarks/joints_misses.py src/pdt/shipped/joints-tiny.safetensors --data ../shared/data/rigs
+    python benchmarks/joints_misses.py src/pdt/shipped/joints-w192.safetensors --data ../shared/data/rigs
 """
 from __future__ import annotations
 
