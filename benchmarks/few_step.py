@@ -32,9 +32,9 @@ from _common import print_header  # noqa: E402
 
 from pdt import api  # noqa: E402
 from pdt.geometry.io import Mesh  # noqa: E402
+from pdt.shipped import builtin_checkpoint  # noqa: E402
 
-CHECKPOINTS = Path(api.__file__).parent / "shipped"
-SHIPPED = {"remesh": "remesh-tiny.safetensors", "joints": "joints-w192.safetensors", "lines": "lines-tiny.safetensors"}
+SHIPPED_TASK = {"remesh": "remesh", "joints": "rig", "lines": "lines"}  # this script's task -> pdt.shipped's
 WITHIN = 0.02
 
 
@@ -102,7 +102,7 @@ TASKS = {
 
 def study(task: str, a) -> None:
     shapes_fn, run, head = TASKS[task]
-    model = api.load(a.checkpoint.get(task) or CHECKPOINTS / SHIPPED[task])
+    model = api.load(a.checkpoint.get(task) or builtin_checkpoint(SHIPPED_TASK[task]))
     sc = model.config.sample
     default = (sc.sampler, sc.steps or model.diffusion.T)
     items = shapes_fn(a)
