@@ -140,7 +140,9 @@ def test_unavailable_kernel_warns_once_or_fails_when_required(monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         fa.attention(q, q, q)  # warned once only
-    assert torch.equal(out, F.scaled_dot_product_attention(q, q, q))
+    # the fallback: float32 attention, cast back
+    assert out.dtype == torch.bfloat16
+    assert torch.equal(out, F.scaled_dot_product_attention(q.float(), q.float(), q.float()).bfloat16())
     monkeypatch.setenv(fa.ENV, "on")
     with pytest.raises(RuntimeError, match="no compiler"):
         fa.attention(q, q, q)
@@ -158,3 +160,31 @@ def test_native_bfloat16_reads_the_cpu_flags():
     assert native_bfloat16("model name : AMD EPYC\nflags : fpu sse avx2 fma\n") is False
     assert native_bfloat16("no flags line here\n") is None
     assert native_bfloat16() in (True, False, None)
+
+
+def test_fallback_computes_bfloat16_attention_in_float32(monkeypatch):
+    """Without pdt's kernel, bfloat16 attention with gradients (training under autocast) runs in
+    float32: its gradients are those of float32 attention on the same bfloat16 inputs, closer to
+    float64 than torch's bfloat16 backward; without gradients it stays torch's bfloat16 attention."""
+    monkeypatch.setenv(fa.ENV, "off")
+    torch.manual_seed(1)
+    shape = (2, 3, 300, 32)
+    q, k, v = (torch.randn(shape).bfloat16().requires_grad_() for _ in range(3))
+    g = torch.randn(shape).bfloat16()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = fa.attention(q, k, v)
+    assert out.dtype == torch.bfloat16
+    out.backward(g)
+    ref = [x.detach().double().requires_grad_() for x in (q, k, v)]
+    F.scaled_dot_product_attention(*ref).backward(g.double())
+    f32 = [x.detach().float().requires_grad_() for x in (q, k, v)]
+    F.scaled_dot_product_attention(*f32).backward(g.float())
+    tq, tk, tv = (x.detach().clone().requires_grad_() for x in (q, k, v))
+    F.scaled_dot_product_attention(tq, tk, tv).backward(g)
+    for mine, f, theirs, exact in zip((q.grad, k.grad, v.grad), f32, (tq.grad, tk.grad, tv.grad), ref):
+        assert mine.dtype == torch.bfloat16
+        assert torch.equal(mine, f.grad.bfloat16())
+        assert _rel(mine, exact.grad) <= _rel(theirs, exact.grad) + 1e-4
+    with torch.no_grad():
+        qb, kb, vb = (x.detach() for x in (q, k, v))
+        assert torch.equal(fa.attention(qb, kb, vb), F.scaled_dot_product_attention(qb, kb, vb))

@@ -13,9 +13,16 @@ compiler and OpenMP; about 30 s, cached under `TORCH_EXTENSIONS_DIR`, default
 exact SGA under autocast); float32, inference and CUDA go to `F.scaled_dot_product_attention` as
 before. The environment variable `PDT_FUSED_ATTENTION` chooses:
 - `auto` (default): use the kernel where it builds and the CPU has AMX bfloat16; otherwise warn
-  once, saying why, and use torch's backward (same gradients, slower);
+  once, saying why, and fall back (below);
 - `on`: fail with that reason instead of falling back;
-- `off`: always torch's attention.
+- `off`: never the kernel, always the fallback.
+
+The fallback for bfloat16 CPU attention that needs gradients computes it in float32 (inputs upcast,
+output cast back to bfloat16), not with torch's bfloat16 flash backward. On a 2-core Zen 5 EPYC
+with AVX512-BF16 and no AMX, a whole bfloat16 training step of the width-256 joints network is no
+slower that way (`benchmarks/joints_network_cost.py --precision float32 bfloat16
+bfloat16-torch-attention`), and a bfloat16 run of that network with torch's backward stopped
+learning after 450 steps, as two bfloat16 `tiny` remeshing runs had before (docs/rigging.md).
 """
 from __future__ import annotations
 
@@ -103,7 +110,7 @@ def _fallback() -> None:
     if not _state["warned"]:
         _state["warned"] = True
         warnings.warn(f"pdt's fused bfloat16 attention backward is unavailable ({reason}); "
-                      f"using torch's (same gradients, slower). Set {ENV}=off to silence this.", stacklevel=3)
+                      f"computing bfloat16 attention in float32 instead. Set {ENV}=off to silence this.", stacklevel=3)
 
 
 def _unit_stride(t: torch.Tensor) -> torch.Tensor:
@@ -129,7 +136,7 @@ class _FusedAttention(torch.autograd.Function):
 
 def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
     """Whether `attention(q, k, v)` takes pdt's backward (loading it if needed)."""
-    if not (torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)):
+    if not _needs_grad(q, k, v):
         return False
     if q.device.type != "cpu" or not (q.dtype == k.dtype == v.dtype == torch.bfloat16):
         return False
@@ -141,8 +148,15 @@ def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
     return True
 
 
+def _needs_grad(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
+    return torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)
+
+
 def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """softmax(q k^T / sqrt(d)) v for (B, H, N, d) tensors; the value of F.scaled_dot_product_attention."""
-    if not uses_fused(q, k, v):
-        return F.scaled_dot_product_attention(q, k, v)
-    return _FusedAttention.apply(_unit_stride(q), _unit_stride(k), _unit_stride(v))
+    if uses_fused(q, k, v):
+        return _FusedAttention.apply(_unit_stride(q), _unit_stride(k), _unit_stride(v))
+    if _needs_grad(q, k, v) and q.device.type == "cpu" and q.dtype == k.dtype == v.dtype == torch.bfloat16:
+        with torch.autocast("cpu", enabled=False):  # the float32 fallback (module docstring)
+            return F.scaled_dot_product_attention(q.float(), k.float(), v.float()).to(q.dtype)
+    return F.scaled_dot_product_attention(q, k, v)
