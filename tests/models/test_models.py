@@ -198,3 +198,30 @@ def test_preset_sizes(preset, expected_min, expected_max):
     with torch.device("meta"):
         n = parameter_count(Denoiser(cfg.model))
     assert expected_min < n < expected_max, n
+
+
+def test_bfloat16_autocast_keeps_embeddings_and_final_layer_float32():
+    """Under bfloat16 autocast the DiT blocks run in bfloat16, but the timestep and positional
+    embeddings and the final layer see and return float32, and the output is float32; without
+    autocast nothing changes."""
+    model = _randomise(Denoiser(CFG))
+    ref, normals, x_t, t = _inputs()
+    seen = {}
+
+    def hook(name):
+        def fn(module, inputs, output):
+            seen[name] = (inputs[0].dtype, output.dtype)
+        return fn
+
+    for name, module in [("t", model.t_embed.mlp[0]), ("pos", model.pos_embed.mlp[0]), ("final", model.final.linear),
+                         ("block", model.blocks[0].attn.qkv)]:
+        module.register_forward_hook(hook(name))
+    plain = model(x_t, t, ref=ref, normals=normals)
+    assert all(dtypes == (torch.float32, torch.float32) for dtypes in seen.values()), seen
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        mixed = model(x_t, t, ref=ref, normals=normals)
+    assert seen["block"][1] == torch.bfloat16, "the blocks should run in bfloat16"
+    for name in ("t", "pos", "final"):
+        assert seen[name] == (torch.float32, torch.float32), (name, seen[name])
+    assert mixed.dtype == torch.float32
+    assert float((mixed - plain).norm() / plain.norm()) < 0.05

@@ -76,13 +76,21 @@ class Denoiser(nn.Module):
         """
         if f_ref is None:
             f_ref = self.encode(ref, normals)
-        c = self.t_embed(t)  # (B, C)
+        # Under autocast the embeddings and the final layer stay float32 (a no-op without autocast):
+        # they are a small share of the FLOPs, and in bfloat16 they cost the most precision. The
+        # shipped joints-w192, trained in float32 and run under bfloat16 autocast, scores a 6.5 times
+        # higher loss at t = T - 1 and 2-3 times at t <= 10; with these three in float32, 1.0 and
+        # 1.2-1.3 times (benchmarks/bf16_precision.py, results/bf16_precision_joints-w192.txt).
+        with torch.autocast(x_t.device.type, enabled=False):
+            c = self.t_embed(t)  # (B, C)
+            pos = self.pos_embed(x_t.float())
         # F_in = F_ref + F_pos, (B, N, C). Row-major whatever layout f_ref comes in (free when it is):
         # every elementwise op of the residual stream follows this tensor's layout (see PVCNN.forward).
-        tokens = (f_ref + self.pos_embed(x_t)).contiguous()
+        tokens = (f_ref + pos).contiguous()
         for block in self.blocks:
             tokens = block(tokens, c)
-        return self.final(tokens, c)
+        with torch.autocast(x_t.device.type, enabled=False):
+            return self.final(tokens.float(), c)
 
 
 def encode_reference(encoder: PVCNN, cfg: ModelConfig, ref: torch.Tensor, normals: torch.Tensor | None) -> torch.Tensor:
