@@ -19,10 +19,11 @@ before. The environment variable `PDT_FUSED_ATTENTION` chooses:
 
 The fallback for bfloat16 CPU attention that needs gradients computes it in float32 (inputs upcast,
 output cast back to bfloat16), not with torch's bfloat16 flash backward. On a 2-core Zen 5 EPYC
-with AVX512-BF16 and no AMX, a whole bfloat16 training step of the width-256 joints network is no
-slower that way (`benchmarks/joints_network_cost.py --precision float32 bfloat16
-bfloat16-torch-attention`), and a bfloat16 run of that network with torch's backward stopped
-learning after 450 steps, as two bfloat16 `tiny` remeshing runs had before (docs/rigging.md).
+with AVX512-BF16 and no AMX, a whole bfloat16 training step of the width-192 and width-256 joints
+DiTs takes 0.98-1.02 times as long that way, `small`'s 1.15 times
+(`benchmarks/results/joints_network_cost_bf16_zen5.txt`), and a bfloat16 run of the width-256
+network with torch's backward stopped learning after 450 steps, as two bfloat16 `tiny` remeshing
+runs had before (docs/performance.md).
 """
 from __future__ import annotations
 
