@@ -6,8 +6,9 @@ A training step is the forward and backward of an MSE at the training batch (8 s
 default, the joints recipe); `--precision float32 bfloat16` times it under both (bfloat16 is
 `train.precision=bfloat16`: CPU autocast, attention through `pdt.models.fused_attention`),
 interleaved in one run, and adds the ratios. `bfloat16-torch-attention` is bfloat16 with torch's
-own bfloat16 attention backward in place of pdt's (fused kernel or float32 fallback). A sampling step is one no-grad denoiser call at N = 2048, batch 1, with
-F_ref encoded once beforehand (as the sampler does); the encode is timed on its own. Optimiser and
+own bfloat16 attention backward in place of pdt's (fused kernel or float32 fallback). A sampling
+step is one no-grad denoiser call at N = 2048, batch 1, with F_ref encoded once beforehand (as the
+sampler does); the encode is timed on its own. Optimiser and
 data loading are left out, so a run's steps per second are somewhat below 1 / train step.
 
 Run from the repository root:  PYTHONPATH=src .venv/bin/python benchmarks/joints_network_cost.py [--repeats 5] [--precision float32 bfloat16 bfloat16-torch-attention]
@@ -25,7 +26,6 @@ import torch.nn.functional as F  # noqa: E402
 
 from _common import median, print_header, randomize_, timed  # noqa: E402
 from pdt.config import load_config  # noqa: E402
-
 from pdt.models import dit  # noqa: E402
 from pdt.models.denoiser import Denoiser, parameter_count  # noqa: E402
 
@@ -123,6 +123,7 @@ def main() -> None:
         print(f"| {name} | {parameter_count(nets[name]) / 1e6:.2f} M |{train}{ratio} {m['sampling step']:.4f} | "
               f"{m['sampling step'] / tiny['sampling step']:.2f} | {m['encode']:.3f} | {per_shape[name]:.2f} | "
               f"{per_shape[name] / per_shape['tiny']:.2f} |")
+
 
 if __name__ == "__main__":
     main()

@@ -137,9 +137,7 @@ class _FusedAttention(torch.autograd.Function):
 
 def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
     """Whether `attention(q, k, v)` takes pdt's backward (loading it if needed)."""
-    if not _needs_grad(q, k, v):
-        return False
-    if q.device.type != "cpu" or not (q.dtype == k.dtype == v.dtype == torch.bfloat16):
+    if not _cpu_bfloat16_with_grad(q, k, v):
         return False
     if q.dim() != 4 or q.shape[-1] % 2 or k.shape[-2] == 0 or mode() == "off":
         return False
@@ -149,15 +147,16 @@ def uses_fused(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
     return True
 
 
-def _needs_grad(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
-    return torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)
+def _cpu_bfloat16_with_grad(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> bool:
+    return (torch.is_grad_enabled() and (q.requires_grad or k.requires_grad or v.requires_grad)
+            and q.device.type == "cpu" and q.dtype == k.dtype == v.dtype == torch.bfloat16)
 
 
 def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """softmax(q k^T / sqrt(d)) v for (B, H, N, d) tensors; the value of F.scaled_dot_product_attention."""
     if uses_fused(q, k, v):
         return _FusedAttention.apply(_unit_stride(q), _unit_stride(k), _unit_stride(v))
-    if _needs_grad(q, k, v) and q.device.type == "cpu" and q.dtype == k.dtype == v.dtype == torch.bfloat16:
+    if _cpu_bfloat16_with_grad(q, k, v):
         with torch.autocast("cpu", enabled=False):  # the float32 fallback (module docstring)
             return F.scaled_dot_product_attention(q.float(), k.float(), v.float()).to(q.dtype)
     return F.scaled_dot_product_attention(q, k, v)
