@@ -128,6 +128,11 @@ class DataConfig:
     # a mirror of x with probability 1/2 (not in the paper; for the few real rigged characters)
     stretch: float = 0.0
     mirror: bool = False
+    # rigs: add this many copies of each character in random new poses (every joint turned by up to
+    # repose_angle degrees, the mesh by linear blend skinning with its own weights; pdt.data.repose;
+    # not in the paper), fixed at load time and repeated by path_repeat like the characters themselves
+    repose: int = 0
+    repose_angle: float = 15.0
     workers: int = 0  # DataLoader worker processes
     cache: str = ""  # directory of processed-shape caches (.npz); empty: no cache
 
@@ -149,6 +154,10 @@ class DataConfig:
         _check(math.isfinite(self.stretch) and self.stretch >= 0, "data.stretch must be a finite number >= 0")
         _check(self.num_critters >= 1, "data.num_critters must be >= 1")
         _check(self.path_repeat >= 1, "data.path_repeat must be >= 1")
+        _check(self.repose >= 0, "data.repose must be >= 0")
+        _check(not self.repose or "rigs" in parts, "data.repose applies to data.source rigs only")
+        _check(math.isfinite(self.repose_angle) and 0 <= self.repose_angle <= 180,
+               "data.repose_angle must be between 0 and 180 degrees")
         _check(self.num_points >= 1, "data.num_points must be >= 1")
         _check(self.reference in REFERENCES, "data.reference must be " + ", ".join(REFERENCES[:-1]) + " or " + REFERENCES[-1])
         _check(0 < self.scale_min <= self.scale_max, "data.scale_min must be > 0 and <= data.scale_max")

@@ -104,14 +104,3 @@ def rigged_characters(path: str | os.PathLike, split: str = "train", seed: int =
     if not out:
         raise PdtError(f"{root}: the {split} split is empty")
     return out
-
-
-def rigged_shapes(path: str | os.PathLike, split: str = "train", seed: int = 0, test_fraction: float = 0.1,
-                  val_fraction: float = 0.0, max_vertices: int | None = None, progress: bool = False,
-                  split_file: str | os.PathLike | None = None) -> list[Shape]:
-    """Training shapes (meshes + merged deforming joints) of one split. max_vertices is ignored
-    (rig meshes are not targets); it is accepted so all mesh sources share one signature."""
-    del max_vertices
-    return [s for s, _ in rigged_characters(path, split, seed, test_fraction, val_fraction, progress, split_file)]
-
-

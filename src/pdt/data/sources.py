@@ -94,11 +94,15 @@ def _meshes(d, progress: bool) -> list:
 
 
 def _rigs(d, progress: bool) -> list:
-    from pdt.data.rigged import rigged_shapes
+    from pdt.data.rigged import MERGE_TOL, rigged_characters
+    from pdt.data.repose import reposed_variants
 
-    return rigged_shapes(d.path, split=d.split, seed=d.seed, test_fraction=d.test_fraction,
-                         val_fraction=d.val_fraction, max_vertices=d.max_vertices, progress=progress,
-                         split_file=d.split_file or None)
+    characters = rigged_characters(d.path, split=d.split, seed=d.seed, test_fraction=d.test_fraction,
+                                   val_fraction=d.val_fraction, progress=progress, split_file=d.split_file or None)
+    shapes = [s for s, _ in characters]
+    if d.repose:
+        shapes += reposed_variants(characters, d.repose, d.repose_angle, d.seed, MERGE_TOL)
+    return shapes
 
 
 def _garment_files(d, progress: bool) -> list:
