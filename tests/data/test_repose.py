@@ -97,3 +97,6 @@ def test_data_repose_adds_posed_copies_of_each_rig(tmp_path):
     assert sum(s.name.endswith("#pose1") for s in more) == 2 * len(plain)
     with pytest.raises(PdtError, match="data.repose"):
         load_config("tiny-joints", ["data.source=characters", "data.repose=2"])
+    for bad in (["data.repose=-1"], ["data.repose=1", "data.repose_angle=200"], ["data.repose=1", "data.repose_angle=nan"]):
+        with pytest.raises(PdtError, match="data.repose"):
+            load_config("tiny-joints", base + bad)
