@@ -77,10 +77,11 @@ class Denoiser(nn.Module):
         if f_ref is None:
             f_ref = self.encode(ref, normals)
         # Under autocast the embeddings and the final layer stay float32 (a no-op without autocast):
-        # they are a small share of the FLOPs, and in bfloat16 they cost the most precision. The
-        # shipped joints-w192, trained in float32 and run under bfloat16 autocast, scores a 6.5 times
-        # higher loss at t = T - 1 and 2.1-3.2 times at t <= 10; with these three in float32, 1.00 and
-        # 1.17-1.33 times (benchmarks/bf16_precision.py, results/bf16_precision_joints-w192.txt).
+        # they are a small share of the FLOPs, and in bfloat16 they cost the most precision.
+        # joints-w192 (shipped 2026-12-24 to 12-25), trained in float32 and run under bfloat16
+        # autocast, scores a 6.5 times higher loss at t = T - 1 and 2.1-3.2 times at t <= 10; with
+        # these three in float32, 1.00 and 1.17-1.33 times (benchmarks/bf16_precision.py,
+        # results/bf16_precision_joints-w192.txt).
         with torch.autocast(x_t.device.type, enabled=False):
             c = self.t_embed(t)  # (B, C)
             pos = self.pos_embed(x_t.float())
