@@ -230,3 +230,38 @@ def test_export_half_with_provenance_and_snapshots(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pdt.cli", "export", str(src), "-o", str(src)], capture_output=True,
                        text=True, env=env, timeout=300)
     assert r.returncode == 1 and "would replace" in r.stderr and Path(src).read_bytes() == before
+
+
+def test_export_average_is_the_mean_of_the_members_weights(tmp_path):
+    """--average writes the element-wise mean of the members' EMA weights (a training checkpoint and an
+    export may be mixed), records every member, and refuses a different network with one error line."""
+    from pdt.checkpoint import checkpoint_info, export_weights, load_checkpoint
+
+    runs = [Trainer(load_config("tiny", SMALL + ["train.steps=3", f"train.seed={s}"]), tmp_path / f"r{s}",
+                    progress=False).fit() for s in (0, 1, 2)]
+    half = export_weights(runs[2], tmp_path / "r2.safetensors", half=True)
+    dst = export_weights(runs[0], tmp_path / "avg.safetensors", ["sample.steps=9"], average=[runs[1], half])
+    members = [load_checkpoint(p)[1] for p in (runs[0], runs[1], half)]
+    cfg, tensors, state = load_checkpoint(dst)
+    assert cfg.sample.steps == 9 and set(tensors) == {k for k in members[0] if k.startswith("ema.")}
+    moved = 0
+    for k, v in tensors.items():
+        want = sum(m[k].float() for m in members) / 3 if v.is_floating_point() else members[0][k]
+        assert torch.allclose(v, want, atol=1e-7), k
+        moved += int(v.is_floating_point() and not torch.equal(v, members[0][k]))
+    assert moved > 0, "the seeds gave different weights, so the mean differs from the first member"
+    info = checkpoint_info(dst)
+    assert [m["source"] for m in info["averaged"]] == ["checkpoint.safetensors", "checkpoint.safetensors", "r2.safetensors"]
+    assert info["averaged"][0]["step"] == 3 and info["averaged"][0]["wall_s"] > 0 and state["inference_only"]
+    api.load(dst)  # loads as an ordinary exported model
+    with pytest.raises(PdtError, match="listed twice"):
+        export_weights(runs[0], tmp_path / "twice.safetensors", average=[runs[0]])
+    other = Trainer(load_config("tiny", SMALL + ["train.steps=1", "model.width=48"]), tmp_path / "w48", progress=False).fit()
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+    r = subprocess.run([sys.executable, "-m", "pdt.cli", "export", str(runs[0]), "--average", str(other), "-o",
+                        str(tmp_path / "bad.safetensors")], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 1 and "different network" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "bad.safetensors").exists()
+    r = subprocess.run([sys.executable, "-m", "pdt.cli", "export", str(runs[0]), "--average", str(runs[1]), "-o",
+                        str(runs[1])], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 1 and "would replace" in r.stderr

@@ -124,15 +124,16 @@ def save_lines(res, out: Path, points_path: Path) -> list[Path]:
 
 
 def export(checkpoint: str | Path, out: str | Path, overrides: list[str] | None = None, *, half: bool = False,
-           recipe: str = "", data: str = "") -> Path:
+           recipe: str = "", data: str = "", average: list[str | Path] | None = None) -> Path:
     """Write the EMA weights of a training checkpoint, with its config (changed by `overrides`), to `out`
-    (see `pdt.checkpoint.export_weights`); all or nothing."""
+    (see `pdt.checkpoint.export_weights`; `average`: more checkpoints of the same network whose weights
+    are averaged with it); all or nothing."""
     from pdt.checkpoint import export_weights
     from pdt.geometry.io import OutputSet
 
     with OutputSet() as tx:
         tx.mkdir(Path(out).parent)
-        return export_weights(checkpoint, out, overrides or [], half=half, recipe=recipe, data=data)
+        return export_weights(checkpoint, out, overrides or [], half=half, recipe=recipe, data=data, average=average)
 
 
 def view(files: list[str | Path], out: str | Path, *, layout: str = "side", title: str | None = None) -> Path:

@@ -64,7 +64,7 @@ def _fsync_dir(folder: Path) -> None:
 
 
 def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None = None, *, half: bool = False,
-                   recipe: str = "", data: str = "") -> Path:
+                   recipe: str = "", data: str = "", average: list[str | Path] | None = None) -> Path:
     """Write the EMA weights of training checkpoint `src` alone to `dst` (atomic): a quarter of the
     size (an eighth with `half`: float16, loaded back into float32), enough for pdt.load and every
     inference command, not for --resume. `overrides` ("sample.steps=100", ...) change the stored
@@ -72,12 +72,19 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
     `recipe` (the command that trained them) and `data`, the training wall time and final loss read
     from the run's log.jsonl beside `src` (if there), and the git commit of the code exporting them.
     An exported file given as `src` is exported again with its weights untouched (float16 stays
-    float16) and its provenance kept, the new `overrides` appended to its `reexports`."""
+    float16) and its provenance kept, the new `overrides` appended to its `reexports`.
+
+    `average`: more checkpoints (training or exported) of the same network; the file holds the uniform
+    mean of all their EMA weights and `src`'s (a weight-space average, as of fine-tuned runs that share
+    a starting point), in float32 unless `half`, with `src`'s config and each member recorded."""
     config, tensors, state = load_checkpoint(src)
     config = config.override(overrides or [])
     ema = {k: v for k, v in tensors.items() if k.startswith("ema.")}
     if not ema:
         raise PdtError(f"checkpoint {src}: holds no EMA weights to export")
+    members = []
+    if average:
+        ema, members = _average_ema(src, config, ema, state, average)
     bad = [k for k, v in ema.items() if v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:
         raise PdtError(f"checkpoint {src}: {len(bad)} EMA tensors hold NaN or infinite values (e.g. {bad[0]}); not exported")
@@ -88,7 +95,10 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
         ema = {k: v.half() if v.is_floating_point() else v for k, v in ema.items()}
     step = int(state.get("step", 0))
     precision = "float16" if any(v.dtype == torch.float16 for v in ema.values()) else "float32"
-    if state.get("inference_only"):  # an export exported again (new sampling defaults): its provenance kept
+    if members:
+        info = {"step": step, "precision": precision, "recipe": recipe, "data": data, "commit": _git_commit(),
+                "averaged": members}
+    elif state.get("inference_only"):  # an export exported again (new sampling defaults): its provenance kept
         old = dict(state.get("info") or {})
         info = dict(old, precision=precision, recipe=recipe or old.get("recipe", ""), data=data or old.get("data", ""),
                     commit=_git_commit(), reexports=[*old.get("reexports", []),
@@ -97,6 +107,43 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
         info = {"step": step, "precision": precision, "recipe": recipe, "data": data, "commit": _git_commit(),
                 "source": Path(src).name, **_run_log(Path(src).with_name("log.jsonl"), step)}
     return save_checkpoint(dst, config, ema, {"step": step, "inference_only": True, "info": info})
+
+
+def _member(path: Path, state: dict[str, Any]) -> dict[str, Any]:
+    """What an averaged file records of one member: its name, step and (for exports) provenance."""
+    info = dict(state.get("info") or {})
+    rec = {"source": path.name, "step": int(state.get("step", 0))}
+    if state.get("inference_only"):
+        rec.update({k: info[k] for k in ("commit", "wall_s", "final_loss", "recipe") if k in info})
+    else:
+        rec.update(_run_log(path.with_name("log.jsonl"), rec["step"]))
+    return rec
+
+
+def _average_ema(src, config: Config, ema: dict[str, torch.Tensor], state: dict[str, Any],
+                 others: list[str | Path]) -> tuple[dict[str, torch.Tensor], list[dict[str, Any]]]:
+    """The uniform mean of `ema` (from `src`) and the EMA weights of `others`, in float32; every member
+    must hold the same tensors with the same shapes and the same network config."""
+    paths = [Path(src), *map(Path, others)]
+    if len({p.resolve() for p in paths}) < len(paths):
+        raise PdtError("--average: a checkpoint is listed twice")
+    total = {k: v.float().clone() if v.is_floating_point() else v for k, v in ema.items()}
+    members = [_member(paths[0], state)]
+    for path in paths[1:]:
+        cfg, tensors, st = load_checkpoint(path)
+        if cfg.model != config.model or cfg.diffusion != config.diffusion:
+            raise PdtError(f"--average {path}: a different network or diffusion config than {paths[0]}; "
+                           f"only the same network can be averaged")
+        other = {k: v for k, v in tensors.items() if k.startswith("ema.")}
+        if set(other) != set(ema) or any(other[k].shape != ema[k].shape for k in ema):
+            raise PdtError(f"--average {path}: its EMA tensors differ from those of {paths[0]}")
+        for k, v in other.items():
+            if v.is_floating_point():
+                total[k] += v.float()
+            elif not torch.equal(v, ema[k]):
+                raise PdtError(f"--average {path}: integer tensor {k} differs from that of {paths[0]}")
+        members.append(_member(path, st))
+    return {k: v / len(paths) if v.is_floating_point() else v for k, v in total.items()}, members
 
 
 def _run_log(log: Path, step: int) -> dict[str, Any]:

@@ -13,9 +13,12 @@ def main(a: argparse.Namespace) -> int:
 
     if Path(a.out).resolve() == Path(a.checkpoint).resolve():
         raise PdtError(f"-o {a.out}: the output would replace the training checkpoint it is exported from")
-    check_paths(inputs=[a.checkpoint], files=[a.out])
-    out = api.export(a.checkpoint, a.out, a.set, half=a.half, recipe=a.recipe, data=a.data)
-    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, EMA weights only; from "
+    if any(Path(a.out).resolve() == Path(c).resolve() for c in a.average):
+        raise PdtError(f"-o {a.out}: the output would replace a checkpoint it averages")
+    check_paths(inputs=[a.checkpoint, *a.average], files=[a.out])
+    out = api.export(a.checkpoint, a.out, a.set, half=a.half, recipe=a.recipe, data=a.data, average=a.average)
+    what = f"the mean of {1 + len(a.average)} checkpoints' EMA weights" if a.average else "EMA weights only"
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {what}; from "
           f"{Path(a.checkpoint).stat().st_size / 1e6:.1f} MB)")
     return 0
 
@@ -31,6 +34,9 @@ def add_parser(sub) -> None:
     x.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="change the stored config, e.g. sample.steps=100 (the sampling defaults)")
     x.add_argument("--half", action="store_true", help="store float16 weights (half the size; loaded as float32)")
+    x.add_argument("--average", nargs="+", default=[], metavar="CKPT",
+                   help="more checkpoints of the same network: write the uniform mean of all their EMA weights "
+                        "(a weight-space average of runs fine-tuned from one starting point)")
     x.add_argument("--recipe", default="", help="the command that trained it, recorded in the file")
     x.add_argument("--data", default="", help="what it was trained on, recorded in the file")
     x.set_defaults(fn=main)
