@@ -251,7 +251,8 @@ def test_export_average_is_the_mean_of_the_members_weights(tmp_path):
         moved += int(v.is_floating_point() and not torch.equal(v, members[0][k]))
     assert moved > 0, "the seeds gave different weights, so the mean differs from the first member"
     info = checkpoint_info(dst)
-    assert [m["source"] for m in info["averaged"]] == ["checkpoint.safetensors", "checkpoint.safetensors", "r2.safetensors"]
+    names = ["r0/checkpoint.safetensors", "r1/checkpoint.safetensors", f"{tmp_path.name}/r2.safetensors"]
+    assert [m["source"] for m in info["averaged"]] == names
     assert info["averaged"][0]["step"] == 3 and info["averaged"][0]["wall_s"] > 0 and state["inference_only"]
     api.load(dst)  # loads as an ordinary exported model
     with pytest.raises(PdtError, match="listed twice"):

@@ -112,7 +112,7 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
 def _member(path: Path, state: dict[str, Any]) -> dict[str, Any]:
     """What an averaged file records of one member: its name, step and (for exports) provenance."""
     info = dict(state.get("info") or {})
-    rec = {"source": path.name, "step": int(state.get("step", 0))}
+    rec = {"source": f"{path.parent.name}/{path.name}", "step": int(state.get("step", 0))}  # runs share file names
     if state.get("inference_only"):
         rec.update({k: info[k] for k in ("commit", "wall_s", "final_loss", "recipe") if k in info})
     else:
