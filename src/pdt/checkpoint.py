@@ -79,7 +79,7 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
     a starting point), in float32 unless `half`, with `src`'s config and each member recorded."""
     config, tensors, state = load_checkpoint(src)
     config = config.override(overrides or [])
-    ema = {k: v for k, v in tensors.items() if k.startswith("ema.")}
+    ema = _ema(tensors)
     if not ema:
         raise PdtError(f"checkpoint {src}: holds no EMA weights to export")
     members = []
@@ -109,6 +109,11 @@ def export_weights(src: str | Path, dst: str | Path, overrides: list[str] | None
     return save_checkpoint(dst, config, ema, {"step": step, "inference_only": True, "info": info})
 
 
+def _ema(tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The EMA weights of a checkpoint's tensors, with their "ema." names."""
+    return {k: v for k, v in tensors.items() if k.startswith("ema.")}
+
+
 def _member(path: Path, state: dict[str, Any]) -> dict[str, Any]:
     """What an averaged file records of one member: its name, step and (for exports) provenance."""
     info = dict(state.get("info") or {})
@@ -134,7 +139,7 @@ def _average_ema(src, config: Config, ema: dict[str, torch.Tensor], state: dict[
         if cfg.model != config.model or cfg.diffusion != config.diffusion:
             raise PdtError(f"--average {path}: a different network or diffusion config than {paths[0]}; "
                            f"only the same network can be averaged")
-        other = {k: v for k, v in tensors.items() if k.startswith("ema.")}
+        other = _ema(tensors)
         if set(other) != set(ema) or any(other[k].shape != ema[k].shape for k in ema):
             raise PdtError(f"--average {path}: its EMA tensors differ from those of {paths[0]}")
         for k, v in other.items():

@@ -11,10 +11,9 @@ from pdt.errors import PdtError
 def main(a: argparse.Namespace) -> int:
     from pdt import api
 
-    if Path(a.out).resolve() == Path(a.checkpoint).resolve():
-        raise PdtError(f"-o {a.out}: the output would replace the training checkpoint it is exported from")
-    if any(Path(a.out).resolve() == Path(c).resolve() for c in a.average):
-        raise PdtError(f"-o {a.out}: the output would replace a checkpoint it averages")
+    for c in [a.checkpoint, *a.average]:
+        if Path(a.out).resolve() == Path(c).resolve():
+            raise PdtError(f"-o {a.out}: the output would replace the training checkpoint {c} it reads")
     check_paths(inputs=[a.checkpoint, *a.average], files=[a.out])
     out = api.export(a.checkpoint, a.out, a.set, half=a.half, recipe=a.recipe, data=a.data, average=a.average)
     what = f"the mean of {1 + len(a.average)} checkpoints' EMA weights" if a.average else "EMA weights only"
