@@ -99,7 +99,9 @@ class DataConfig:
     num_shapes: int = 64  # procedural sources: how many fixed shapes to generate
     num_critters: int = 100  # critters: how many few-joint characters (fish, rays, slimes; 3-17 joints)
     path: str = ""  # meshes: a folder (searched recursively, Objaverse's glbs/ layout too) or a list file
-    split: str = "train"  # meshes: train | val | test part of the fixed-seed split by file
+    # meshes and rigs: train | val | test part of the fixed-seed split by file (or of data.split_file), or
+    # several joined by '+' (train+val: the final refit of a recipe chosen on val)
+    split: str = "train"
     # the shapes read from data.path appear this many times among the training shapes, so that a few
     # real ones are drawn as often as that many procedural ones (1: each shape once)
     path_repeat: int = 1
@@ -146,7 +148,9 @@ class DataConfig:
         with_path = set(from_files) & set(parts)
         _check(len(with_path) <= 1, f"data.source can use only one of {', '.join(from_files)} (one data.path)")
         _check(not with_path or bool(self.path), f"data.source {self.source} needs data.path")
-        _check(self.split in ("train", "val", "test"), "data.split must be train, val or test")
+        split = str(self.split).split("+")
+        _check(len(set(split)) == len(split) and all(p in ("train", "val", "test") for p in split),
+               "data.split must be train, val or test, or several of them joined by '+' (train+val)")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.densify == 0 or self.densify >= 8, "data.densify must be 0 (off) or a grid resolution >= 8")
         _check(not self.densify or "meshes" in parts, "data.densify applies to data.source meshes only")

@@ -111,3 +111,39 @@ def test_lowpoly_v1_is_what_its_rule_draws(data):
         if name in doc["eight_mesh_list"]:
             assert f in held and side[name] == "val", name
     assert seen >= 3 and "lowpoly/kenney/Graveyard_Kit_0.2/gravestoneCrossLarge" in doc["eight_mesh_list"]
+
+
+def test_parts_join_with_plus_for_the_final_refit(tmp_path):
+    """'train+val' is the union of the two parts (in the order of the names given); a repeated or
+    unknown part is refused, by the split helpers and by the training config alike."""
+    from pdt.config import load_config
+    from pdt.data.splits import split_mesh_paths
+
+    ok = tmp_path / "ok.json"
+    ok.write_text(json.dumps({"train": ["a", "b"], "val": ["d"], "test": ["c"]}))
+    s = load_split(ok)
+    assert split_names(["c", "d", "x", "b", "a"], s, "train+val") == ["d", "b", "a"]
+    assert split_names(["c", "d", "b"], s, "val+test") == ["c", "d"]
+    for bad in ("train+train", "train+", "everything", "train+bogus"):
+        with pytest.raises(PdtError, match="joined by"):
+            split_names(["a"], s, bad)
+    for n in "abcd":
+        (tmp_path / f"{n}.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert [p.stem for p in split_mesh_paths(tmp_path, ok, "test+train")] == ["c", "a", "b"]
+    assert load_config("tiny-joints", ["data.split=train+val"]).data.split == "train+val"
+    with pytest.raises(PdtError, match="joined by"):
+        load_config("tiny-joints", ["data.split=train+train"])
+
+
+@pytest.mark.parametrize("rigs", roots("rigs"))
+def test_rigged_loader_reads_joined_parts(rigs):
+    from pdt.data.rigged import find_rigged
+
+    both = find_rigged(rigs, "train+val", split_file="rigs-v1")
+    assert sorted(both) == sorted(find_rigged(rigs, "train", split_file="rigs-v1") +
+                                  find_rigged(rigs, "val", split_file="rigs-v1"))
+    assert len(both) == (48 if is_shared(rigs) else 1)
+    hashed = find_rigged(rigs, "train+test", val_fraction=0.2)
+    assert sorted(hashed) == sorted(find_rigged(rigs, "train", val_fraction=0.2) + find_rigged(rigs, "test", val_fraction=0.2))
+    with pytest.raises(PdtError, match="joined by"):
+        find_rigged(rigs, "val+val", split_file="rigs-v1")

@@ -43,10 +43,15 @@ def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, te
     root = Path(root)
     if not root.exists():
         raise PdtError(f"{root}: no such folder")
-    if split not in ("train", "val", "test", "all"):
-        raise PdtError(f"split must be train, val, test or all; got {split!r}")
+    from pdt.data.splits import split_parts
+
+    if split != "all":
+        try:
+            parts = split_parts(split)
+        except PdtError:
+            raise PdtError(f"split must be train, val, test (or several joined by '+') or all; got {split!r}") from None
     if is_rignet_layout(root):
-        splits = [s for s in RIGNET_SPLITS if (root / RIGNET_SPLITS[s]).is_file()] if split == "all" else [split]
+        splits = [s for s in RIGNET_SPLITS if (root / RIGNET_SPLITS[s]).is_file()] if split == "all" else parts
         return [(Path(m), Path(r)) for s in splits for m, r in rignet_dataset(root, split=s, remesh=remesh)]
     if root.is_file():
         files = [root]
@@ -63,9 +68,9 @@ def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, te
         names = {(str(p.relative_to(root).with_suffix("")).replace(os.sep, "/") if root.is_dir() else p.stem): p
                  for p in files}
         return [(names[n], None) for n in split_names(list(names), load_split(split_file), split)]
-    part = split_by_file(files, seed=seed, test_fraction=test_fraction, val_fraction=val_fraction,
-                         root=root if root.is_dir() else None)[split]
-    return [(p, None) for p in part]
+    by_part = split_by_file(files, seed=seed, test_fraction=test_fraction, val_fraction=val_fraction,
+                            root=root if root.is_dir() else None)
+    return [(p, None) for part in parts for p in by_part[part]]
 
 
 def rigged_shape(mesh: Mesh, rig: Rig, name: str) -> tuple[Shape, Rig]:

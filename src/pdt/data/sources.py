@@ -82,8 +82,11 @@ def _meshes(d, progress: bool) -> list:
 
         part = split_mesh_paths(root, d.split_file, d.split)
     else:
-        part = split_by_file(paths, seed=d.seed, test_fraction=d.test_fraction, val_fraction=d.val_fraction,
-                             root=root if root.is_dir() else None)[d.split]
+        from pdt.data.splits import split_parts
+
+        by_part = split_by_file(paths, seed=d.seed, test_fraction=d.test_fraction, val_fraction=d.val_fraction,
+                                root=root if root.is_dir() else None)
+        part = [p for name in split_parts(d.split) for p in by_part[name]]
     cache = Path(d.cache) if d.cache else Path(tempfile.gettempdir()) / "pdt-cache"
     cache.mkdir(parents=True, exist_ok=True)
     shapes, _ = preprocess(part, cache, workers=max(1, d.workers), max_vertices=d.max_vertices,

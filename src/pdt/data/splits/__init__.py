@@ -71,11 +71,19 @@ def draw_split(names: list[str], n_test: int, n_val: int, salt: str) -> dict[str
     return {k: sorted(v) for k, v in out.items()}
 
 
+def split_parts(part: str) -> list[str]:
+    """The parts named by `part`: one of train, val, test, or several joined by '+' ('train+val': the
+    final refit of a recipe chosen on val, which leaves nothing to validate it on)."""
+    parts = part.split("+") if isinstance(part, str) else []
+    if not parts or not all(p in PARTS for p in parts) or len(set(parts)) != len(parts):
+        raise PdtError(f"split part must be train, val or test, or several of them joined by '+'; got {part!r}")
+    return parts
+
+
 def split_names(names: list[str], split: dict[str, list[str]], part: str) -> list[str]:
-    """The names of `part`, in the order of `names`; names the split file does not list are left out."""
-    if part not in PARTS:
-        raise PdtError(f"split part must be train, val or test; got {part!r}")
-    want = set(split[part])
+    """The names of `part` ('train', or 'train+val' ...), in the order of `names`; names the split
+    file does not list are left out."""
+    want = {n for p in split_parts(part) for n in split[p]}
     return [n for n in names if n in want]
 
 
@@ -84,13 +92,13 @@ def split_mesh_paths(root: str | os.PathLike, split_file: str | os.PathLike, par
     without its suffix, found with any mesh suffix. PdtError naming the first that is missing."""
     from pdt.geometry.io import MESH_SUFFIXES
 
-    if part not in PARTS:
-        raise PdtError(f"split part must be train, val or test; got {part!r}")
+    parts = split_parts(part)
     root = Path(root)
     if not root.is_dir():
         raise PdtError(f"{root}: a split file needs the data folder its names are relative to")
     out = []
-    for n in load_split(split_file)[part]:
+    split = load_split(split_file)
+    for n in (n for p in parts for n in split[p]):
         found = [root / f"{n}{s}" for s in MESH_SUFFIXES if (root / f"{n}{s}").is_file()]
         if not found:
             raise PdtError(f"split {split_file}: {n!r} is not under {root} (is --data / data.path the folder the "
