@@ -23,20 +23,24 @@ from pdt.geometry.io import Mesh
 from pdt.models.denoiser import Denoiser
 
 CHECKPOINTS = Path(pdt.__file__).parent / "shipped"
-NAMES = ["joints-realmix", "joints-w192", "lines-tiny", "remesh-tiny"]
+NAMES = ["joints-realmix-tv", "joints-realmix", "joints-w192", "lines-tiny", "remesh-tiny"]
 
 # api.sample(model, MESH, num_points=128, steps=5, seed=11), CPU float32: points 0, 1 and 77, the mean
 # point and sum |points| (input frame). lines-tiny and remesh-tiny: at git tag probes-last (b7020aa);
 # rerunning that commit with the same call reproduces them, and the code since gives them bit for bit
 # on the same machine. joints-w192 (a wider DiT, trained 2026-12-24 after the probes were removed)
 # is pinned from the code of its commit, and so is joints-realmix (joints-w192 continued on more real
-# characters, 2026-12-25; joints-w192 stays beside it as the starting point of its recipe). (The first shipped joints model, at probes-last, gave
+# characters, 2026-12-25; joints-w192 stays beside it as the starting point of its recipe), and so is
+# joints-realmix-tv (joints-realmix's recipe on the train and val characters, 2026-12-25; joints-realmix stays
+# beside it as the last joints model with a clean validation). (The first shipped joints model, at probes-last, gave
 # points 0 [0.0044155, 0.039579, -0.1915058] and sum |points| 41.80915; joints-tiny, shipped
 # 2026-12-21 to 2026-12-24, [0.0068465, 0.0149554, -0.1856679] and 40.79317.)
 # their stored configs were written after the keys were removed: joints-w192 and joints-realmix were trained, lines-tiny
 # re-exported (same weights, at N = 2048, 2026-12-23), remesh-tiny re-exported (same weights, 25 steps, 2026-12-24)
-WRITTEN_AFTER_REMOVAL = {"joints-realmix", "joints-w192", "lines-tiny", "remesh-tiny"}
+WRITTEN_AFTER_REMOVAL = {"joints-realmix-tv", "joints-realmix", "joints-w192", "lines-tiny", "remesh-tiny"}
 PINNED = {
+    "joints-realmix-tv": ([[0.0011203, 0.0330475, -0.2102591], [0.0027615, 0.0588864, 0.1150607],
+                      [0.037187, -0.1869559, -0.0475227]], [0.0258275, 0.0171176, -0.0906847], 39.86382),
     "joints-realmix": ([[-0.01132, 0.0334087, -0.2226314], [0.0003419, 0.0713349, 0.1211136],
                         [0.0365313, -0.1945146, -0.0638071]], [0.0249706, 0.0162494, -0.0907107], 39.87121),
     "joints-w192": ([[0.0079818, 0.0217833, -0.1850215], [0.006838, 0.0814226, 0.1091808],

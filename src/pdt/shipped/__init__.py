@@ -7,7 +7,7 @@ from pathlib import Path
 
 from pdt.errors import PdtError
 
-BUILTIN = {"remesh": "remesh-tiny.safetensors", "rig": "joints-realmix.safetensors", "lines": "lines-tiny.safetensors"}
+BUILTIN = {"remesh": "remesh-tiny.safetensors", "rig": "joints-realmix-tv.safetensors", "lines": "lines-tiny.safetensors"}
 TASK_SOURCES = {"rig": ("characters", "critters", "rigs"), "lines": ("garments", "garment-files")}
 TASK_WORDS = {"remesh": "a remeshing (keypoints)", "rig": "a joints", "lines": "a feature-lines"}
 
