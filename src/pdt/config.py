@@ -148,9 +148,12 @@ class DataConfig:
         with_path = set(from_files) & set(parts)
         _check(len(with_path) <= 1, f"data.source can use only one of {', '.join(from_files)} (one data.path)")
         _check(not with_path or bool(self.path), f"data.source {self.source} needs data.path")
-        split = str(self.split).split("+")
-        _check(len(set(split)) == len(split) and all(p in ("train", "val", "test") for p in split),
-               "data.split must be train, val or test, or several of them joined by '+' (train+val)")
+        from pdt.data.splits import split_parts
+
+        try:
+            split_parts(self.split)
+        except PdtError as e:
+            _check(False, f"data.{e}")
         _check(self.max_vertices >= 4, "data.max_vertices must be >= 4")
         _check(self.densify == 0 or self.densify >= 8, "data.densify must be 0 (off) or a grid resolution >= 8")
         _check(not self.densify or "meshes" in parts, "data.densify applies to data.source meshes only")

@@ -45,11 +45,7 @@ def find_rigged(root: str | os.PathLike, split: str = "train", seed: int = 0, te
         raise PdtError(f"{root}: no such folder")
     from pdt.data.splits import split_parts
 
-    if split != "all":
-        try:
-            parts = split_parts(split)
-        except PdtError:
-            raise PdtError(f"split must be train, val, test (or several joined by '+') or all; got {split!r}") from None
+    parts = None if split == "all" else split_parts(split)
     if is_rignet_layout(root):
         splits = [s for s in RIGNET_SPLITS if (root / RIGNET_SPLITS[s]).is_file()] if split == "all" else parts
         return [(Path(m), Path(r)) for s in splits for m, r in rignet_dataset(root, split=s, remesh=remesh)]
