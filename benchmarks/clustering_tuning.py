@@ -150,6 +150,29 @@ def ensemble_model(first, others):
     return PDTModel(first.config, net, first.diffusion, first.step, first.device)
 
 
+def baseline_floor(groups) -> float:
+    """The IoU target on the first group of shapes: the best classical baseline's mean IoU + 0.10.
+    skeleton always; teasar where the skeletor extra is installed."""
+    from pdt.evaluation.joint_metrics import joint_metrics
+    from pdt.rigging.baselines import skeletonize_joints
+
+    methods = ["wavefront"]
+    try:
+        import skeletor  # noqa: F401
+        methods.append("teasar")
+    except ImportError:
+        pass
+    name, shapes = next(iter(groups.items()))
+    best = 0.0
+    for method in methods:
+        ious = [joint_metrics(skeletonize_joints(s.vertices, s.faces, method=method)[0], s.targets, 0.1)["IoU"]
+                for s in shapes]
+        label = "skeleton" if method == "wavefront" else method
+        print(f"{label} baseline on {name}: IoU {np.mean(ious):.3f}")
+        best = max(best, float(np.mean(ious)))
+    return best + 0.10
+
+
 def joints_scores(pts, shape, setting, centres=None):
     from pdt.evaluation.joint_metrics import joint_metrics
 
@@ -205,6 +228,11 @@ def main() -> int:
     ap.add_argument("--ensemble", nargs="+", default=[], metavar="CKPT",
                     help="more checkpoints whose denoisers are averaged with the first one's at every step "
                          "(pdt.models.ensemble)")
+    ap.add_argument("--margin-rule", action="store_true",
+                    help="joints: also run the classical baselines (skeleton, and teasar where skeletor is "
+                         "installed) on the first group and print the setting with the largest smaller margin "
+                         "over the issue's two targets there: IoU at least the best baseline's + 0.10, "
+                         "precision at least 0.75")
     ap.add_argument("--seed", type=int, nargs="+", default=[0],
                     help="sampling seeds; with several, every character is sampled once per seed and the "
                          "table's means run over characters and seeds together (the rule's seed spread)")
@@ -221,6 +249,7 @@ def main() -> int:
     head = ("IoU", "P") if a.task == "joints" else ("F@.01", "F@.02")
     sga = "inward" if a.task == "joints" else "surface"
     sharp_done = False
+    iou_floor = baseline_floor(groups) if a.task == "joints" and a.margin_rule else None
     for n, steps, sampler in itertools.product(a.points, a.steps, a.samplers):
         if a.task == "joints":
             specs = [ensemble_spec(p) for p in a.passes]
@@ -260,6 +289,7 @@ def main() -> int:
         print("| setting | " + " | ".join(f"{g}: {k}" for g in results for k in keys) + " |")
         print("|---|" + "---|" * (len(keys) * len(results)))
         best, best_val, best_iou, best_iou_val, best_rule, best_rule_val = None, -1.0, None, -1.0, None, -1.0
+        best_margin, best_margin_val = None, -np.inf
         for i, g in enumerate(grid):
             cells, main = [], []
             for name, rows in results.items():
@@ -276,11 +306,18 @@ def main() -> int:
                 both = float(np.mean([np.mean([r[i]["IoU"] for r in rows]) for rows in results.values()]))
                 if both > best_rule_val:
                     best_rule, best_rule_val = g, both
+            if iou_floor is not None:
+                margin = min(first["IoU"] - iou_floor, first["P"] - 0.75)
+                if margin > best_margin_val:
+                    best_margin, best_margin_val = g, margin
         print(f"best on {next(iter(results))} by mean of {' and '.join(head)}: {best} ({best_val:.3f})")
         if a.task == "joints":
             print(f"best IoU on {next(iter(results))} with precision >= 0.75: {best_iou} ({best_iou_val:.3f})")
             print(f"best mean IoU over {' and '.join(results)} with {next(iter(results))} precision >= 0.75: "
                   f"{best_rule} ({best_rule_val:.3f})")
+        if iou_floor is not None:
+            print(f"largest smaller margin over the targets on {next(iter(results))} (IoU >= {iou_floor:.3f}, "
+                  f"P >= 0.75): {best_margin} ({best_margin_val:+.3f})")
     return 0
 
 

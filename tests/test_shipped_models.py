@@ -77,7 +77,7 @@ def test_pdt_rig_without_checkpoint(unseen_characters, tmp_path):
         # not asserted: on predicted joints the pelvis rule can pick a joint beside the hips (the
         # rule itself is tested on true joints in test_skin_locality.py)
         print(f"  root {np.linalg.norm(root - hips):.3f} from the hips")
-    assert min(ious) >= 0.35 and np.mean(ious) >= 0.5, ious  # measured: 0.78 (biped), 0.52 (quadruped) with joints-realmix-tv (0.70, 0.45 with joints-realmix)
+    assert min(ious) >= 0.35 and np.mean(ious) >= 0.5, ious  # measured: 0.78 (biped), 0.50 (quadruped) with joints-realmix-tv at threshold 0.015 (0.78, 0.52 at 0.01; 0.70, 0.45 with joints-realmix)
 
 
 def test_pdt_lines_without_checkpoint(tmp_path):
