@@ -209,6 +209,8 @@ def main() -> int:
     ap.add_argument("--steps", type=int, nargs="+", default=[100])
     ap.add_argument("--samplers", nargs="+", default=[None], choices=SAMPLERS,
                     help="samplers to compare (default: the checkpoint's own)")
+    ap.add_argument("--rho", type=float, nargs="+", default=[None],
+                    help="SGA step sizes to sample with (0 = unguided; default: the checkpoint's sample.sga_rho)")
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.01, 0.015, 0.02, 0.03, 0.04])
     ap.add_argument("--min-cluster", type=float, nargs="+", default=[1, 2, 4, 8, 16, 32],
                     help="joints: smallest cluster, as a count at N = 512 (scaled by N / 512)")
@@ -250,7 +252,7 @@ def main() -> int:
     sga = "inward" if a.task == "joints" else "surface"
     sharp_done = False
     iou_floor = baseline_floor(groups) if a.task == "joints" and a.margin_rule else None
-    for n, steps, sampler in itertools.product(a.points, a.steps, a.samplers):
+    for n, steps, sampler, rho in itertools.product(a.points, a.steps, a.samplers, a.rho):
         if a.task == "joints":
             specs = [ensemble_spec(p) for p in a.passes]
             grid = [(t, max(1, int(round(m * n / 512))), k, c) for t in a.thresholds for m in a.min_cluster
@@ -268,7 +270,7 @@ def main() -> int:
                     rows.append([ensemble_scores(runs, shape, g[:4], ensemble_spec(g[4]), a.vote_radius) for g in grid])
                     continue
                 res = api.sample(model, Mesh(shape.vertices, shape.faces), num_points=n, steps=steps, sga=sga,
-                                 seed=seed, sampler=sampler)
+                                 seed=seed, sampler=sampler, rho=rho)
                 rows.append([score(res.points, shape, g) for g in grid])
             results[name] = rows
         per = (time.time() - t0) / max(1, len(a.seed) * sum(len(s) for s in groups.values()))
@@ -282,7 +284,7 @@ def main() -> int:
                                    s.targets, (0.01, 0.02)) for s in shapes]
                 print(f"\nsharp baseline on {name}: F@.01 {np.mean([m['F@0.01'] for m in ms]):.3f}, "
                       f"F@.02 {np.mean([m['F@0.02'] for m in ms]):.3f}")
-        how = "" if sampler is None else f", sampler {sampler}"
+        how = ("" if sampler is None else f", sampler {sampler}") + ("" if rho is None else f", SGA rho {rho:g}")
         print(f"\n## N = {n}, {steps} steps{how} ({per:.1f} s a shape to sample)")
         results = {name: rows for name, rows in results.items() if rows}
         keys = list(next(iter(results.values()))[0][0].keys())
