@@ -14,8 +14,10 @@ lines:  val = --procedural unseen procedural garments (seed --procedural-seed; t
         filter (keep a line point with at least K others within R, see pdt.lines.app); scored by
         F at 0.01 and 0.02.
 
-Prints one table per (N, steps, sampler) and the best setting by the mean of the two headline scores, and
-writes nothing but stdout (tee it into benchmarks/results/).
+Prints one table per (N, steps, sampler, SGA step --rho) and the best setting by the mean of the two headline
+scores (joints: also the earlier rules of docs/rigging.md, and with --margin-rule the setting with the largest
+smaller margin over the two targets, IoU >= best classical baseline's + 0.10 and precision >= 0.75, on the
+real val characters), and writes nothing but stdout (tee it into benchmarks/results/).
 
     python benchmarks/clustering_tuning.py joints CKPT --data ../shared/data/rigs --split-file rigs-v1 \
         --procedural 10 --points 512 1024 --steps 100 1000
