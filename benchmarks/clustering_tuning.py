@@ -153,25 +153,21 @@ def ensemble_model(first, others):
 
 
 def baseline_floor(groups) -> float:
-    """The IoU target on the first group of shapes: the best classical baseline's mean IoU + 0.10.
-    skeleton always; teasar where the skeletor extra is installed."""
-    from pdt.evaluation.joint_metrics import joint_metrics
-    from pdt.rigging.baselines import skeletonize_joints
+    """The IoU target on the first group of shapes: the best classical baseline's mean IoU + 0.10
+    (`pdt evaluate joints`'s baselines: skeleton always, teasar where the skeletor extra is installed)."""
+    import importlib.util
 
-    methods = ["wavefront"]
-    try:
-        import skeletor  # noqa: F401
-        methods.append("teasar")
-    except ImportError:
-        pass
+    from pdt.evaluation.joint_metrics import joint_metrics
+    from pdt.evaluation.joints_eval import JointsEvalOptions, predict
+
+    methods = ["skeleton"] + (["teasar"] if importlib.util.find_spec("skeletor") else [])
     name, shapes = next(iter(groups.items()))
     best = 0.0
     for method in methods:
-        ious = [joint_metrics(skeletonize_joints(s.vertices, s.faces, method=method)[0], s.targets, 0.1)["IoU"]
-                for s in shapes]
-        label = "skeleton" if method == "wavefront" else method
-        print(f"{label} baseline on {name}: IoU {np.mean(ious):.3f}")
-        best = max(best, float(np.mean(ious)))
+        iou = float(np.mean([joint_metrics(predict(method, s, {}, JointsEvalOptions())[0], s.targets, 0.1)["IoU"]
+                             for s in shapes]))
+        print(f"{method} baseline on {name}: IoU {iou:.3f}")
+        best = max(best, iou)
     return best + 0.10
 
 
